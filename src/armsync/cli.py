@@ -1,0 +1,169 @@
+"""Command line: parse -> build -> call -> print/save.
+
+    armsync run SCENARIO --out DIR [--csv] [--inverse exact|damped]
+    armsync show SCENARIO
+    armsync reproduce paper --out DIR
+    armsync list
+
+SCENARIO is a TOML file or a built-in name. Exit codes: 0 success; 1 a run ended early
+(singular, diverged, step budget; results are still written); 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+
+from armsync.errors import ArmsyncError
+
+EXIT_OK, EXIT_RUN_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ArmsyncError as exc:
+        print(f"armsync: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _parser():
+    p = argparse.ArgumentParser(
+        prog="armsync",
+        description="Task-space tracking synchronization of networks of robot manipulators.",
+    )
+    sub = p.add_subparsers(required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="simulate a scenario and save result.nc, metrics.json")
+    run.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
+    run.add_argument("--out", required=True, help="output folder")
+    run.add_argument("--csv", action="store_true", help="also write result.csv (long format)")
+    run.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
+    run.add_argument("--settle-time", type=float, help="override output.settle_time (T0) [s]")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    show = sub.add_parser("show", help="print the parsed scenario, graph and schedule facts")
+    show.add_argument("scenario")
+    show.add_argument("--json", action="store_true", help="print JSON instead of text")
+    show.set_defaults(func=_cmd_show)
+
+    rep = sub.add_parser("reproduce", help="reproduce a paper from the built-in scenarios")
+    rep.add_argument("paper", choices=("paper",), help="the seed paper (Section 5)")
+    rep.add_argument("--out", required=True, help="output folder")
+    rep.add_argument("--quiet", action="store_true", help="no progress bars")
+    rep.set_defaults(func=_cmd_reproduce)
+
+    lst = sub.add_parser("list", help="list the built-in scenarios")
+    lst.set_defaults(func=_cmd_list)
+    return p
+
+
+def _cmd_run(args) -> int:
+    from armsync.report.run_outputs import write_run
+    from armsync.scenario import load_scenario, run_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.inverse:
+        scenario = scenario.with_inverse(args.inverse)
+        if args.inverse == "damped" and scenario.solver.singular_threshold is not None:
+            from armsync.scenario.run import replace_solver
+
+            scenario = replace_solver(scenario, singular_threshold=None)
+    settle = scenario.settle_time if args.settle_time is None else args.settle_time
+    t0, t1 = scenario.t_span
+    if not t0 <= settle <= t1:
+        raise ArmsyncError(f"--settle-time {settle:g}: expected a time in [{t0:g}, {t1:g}]")
+    print(f"armsync run: {scenario.name} ({scenario.n_agents} agents, {scenario.control.law} "
+          f"law, {scenario.control.inverse} inverse, t in [{t0:g}, {t1:g}] s)")
+    result = run_scenario(scenario, progress=not args.quiet)
+    metrics = write_run(result, args.out, settle_time=settle, csv=args.csv or scenario.csv)
+    t = result.timings
+    print(f"status: {result.status.code} ({result.status.message})")
+    print(f"compile {t['compile_s']:.2f} s, run {t['run_s']:.3f} s, "
+          f"{result.stats.get('num_steps')} steps")
+    o = metrics["overall"]
+    err = o["max_error_after_t0"]
+    print(f"max ||x_i - x_d|| for t >= {settle:g} s: "
+          f"{'n/a (stopped before T0)' if err is None else f'{err:.4g} m'}; "
+          f"final {o['final_error']:.4g} m; effort {o['control_effort']:.4g}; "
+          f"x_d transmitted {metrics['transmission_fraction']:.1%} of the time")
+    print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
+    return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
+
+
+def _cmd_show(args) -> int:
+    from armsync.scenario import load_scenario
+
+    s = load_scenario(args.scenario)
+    t0, t1 = s.t_span
+    spec = s.control
+    info = dict(
+        name=s.name,
+        source=s.source,
+        description=s.description,
+        agents=[
+            dict(agent=i + 1, robot=r, n_dof=a.n_dof, q0=s.q0[i].tolist(),
+                 dq0=s.dq0[i].tolist(), pinned=bool(spec.pinned[i]), k=float(spec.k[i]))
+            for i, (r, a) in enumerate(zip(s.robot_names, s.arms))
+        ],
+        graph=s.graph.summary(),
+        desired=dict(x=list(s.desired.expressions or ()),
+                     params=dict(zip(s.desired.param_names, s.desired.params.tolist()))),
+        schedule=s.schedule.summary(t0, t1),
+        control=dict(law=spec.law, lam=spec.lam, c=spec.c, inverse=spec.inverse,
+                     damping=spec.damping),
+        solver=dataclasses.asdict(s.solver),
+        simulation=dict(t0=t0, t1=t1, save_dt=s.save_dt, settle_time=s.settle_time),
+    )
+    if args.json:
+        from armsync.metrics import json_safe
+
+        print(json.dumps(json_safe(info), indent=2, default=str))
+        return EXIT_OK
+    print(f"{s.name}: {s.description}\n  source: {s.source}")
+    print(f"  horizon [{t0:g}, {t1:g}] s, saved every {s.save_dt:g} s, T0 = {s.settle_time:g} s")
+    print("agents:")
+    for a in info["agents"]:
+        pin = f"pinned, k = {a['k']:g}" if a["pinned"] else "not pinned"
+        print(f"  {a['agent']}: {a['robot']} ({a['n_dof']} joints), q0 = {a['q0']}, "
+              f"dq0 = {a['dq0']}, {pin}")
+    g = info["graph"]
+    print("graph:")
+    for key, value in g.items():
+        print(f"  {key}: {value}")
+    print(f"desired: x_d(t) = ({', '.join(info['desired']['x'])})"
+          + (f", params {info['desired']['params']}" if info["desired"]["params"] else ""))
+    print("schedule:")
+    for key, value in info["schedule"].items():
+        print(f"  {key}: {value}")
+    c = info["control"]
+    print(f"control: law {c['law']}, lambda = {c['lam']:g}, c = {c['c']:g}, "
+          f"inverse {c['inverse']}" + (f" (mu = {c['damping']:g} m)" if c["inverse"] == "damped"
+                                       else ""))
+    print("solver: " + ", ".join(f"{k} = {v}" for k, v in info["solver"].items()))
+    return EXIT_OK
+
+
+def _cmd_reproduce(args) -> int:
+    from armsync.report.reproduce import reproduce_paper
+
+    report = reproduce_paper(args.out, progress=not args.quiet)
+    print(f"\nwrote {args.out}/reproduce.md, reproduce.json and {len(report['figures'])} figures")
+    return EXIT_OK
+
+
+def _cmd_list(args) -> int:
+    from armsync.scenario import builtin_names, load_scenario
+
+    for name in builtin_names():
+        print(f"{name}: {load_scenario(name).description}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""Pinning control of a network of arms in task space: law (9) and its continuous form (28).
+
+For agent i with x_i = h_i(q_i), dx_i = J_i dq_i, e_i = x_i - x_d and de_i = dx_i - dx_d:
+
+    s_i = J_i^{-1} (de_i + lambda e_i)                                   eq. (6)
+    coupling_i = c(t) sum_j a_ij (s_j - s_i) = -c(t) sum_j l_ij s_j        eqs. (7)-(8)
+    u_i = -k_i s_i - lambda J_i^T e_i   if i is pinned and t is work time  eq. (9)
+    u_i = 0                             otherwise
+
+with c(t) = c in work time and 0 in rest time. The continuous law (28) is the same law with
+work time everywhere (an always-on schedule). The plant, with gravity compensated, is
+M_i(q_i) ddq_i + C_i(q_i, dq_i) dq_i = coupling_i + u_i.
+
+J^{-1} is ``"exact"`` (the paper's: a linear solve with J, or the right pseudo-inverse
+J^T (J J^T)^{-1} for a redundant arm) or ``"damped"`` (damped least squares,
+J^T (J J^T + mu^2 I)^{-1}), which stays bounded through singular configurations.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armsync import _jax  # noqa: F401
+from armsync.errors import SimulationError
+
+INVERSES = ("exact", "damped")
+
+
+class EdgeCoupling(eqx.Module):
+    """The communication digraph as an edge list, for the hot path (segment sums, no N x N).
+
+    Edge e carries information from ``senders[e]`` (j) to ``receivers[e]`` (i) with weight
+    ``weights[e]`` = a_ij > 0. Indices are 0-based.
+    """
+
+    senders: jnp.ndarray
+    receivers: jnp.ndarray
+    weights: jnp.ndarray
+    n_agents: int = eqx.field(static=True)
+
+    @classmethod
+    def from_digraph(cls, graph) -> EdgeCoupling:
+        return cls(
+            senders=jnp.asarray(np.asarray(graph.senders, dtype=np.int32)),
+            receivers=jnp.asarray(np.asarray(graph.receivers, dtype=np.int32)),
+            weights=jnp.asarray(np.asarray(graph.weights, dtype=float)),
+            n_agents=int(graph.n_agents),
+        )
+
+    def consensus(self, s: jnp.ndarray) -> jnp.ndarray:
+        """sum_j a_ij (s_j - s_i) for every agent i; ``s`` has shape (N, n)."""
+        flow = self.weights[:, None] * (s[self.senders] - s[self.receivers])
+        return jax.ops.segment_sum(flow, self.receivers, num_segments=self.n_agents)
+
+
+class PinningControl(eqx.Module):
+    """Gains of law (9)/(28).
+
+    Attributes:
+        k: (N,) feedback gains k_i; only pinned agents use theirs.
+        pinned: (N,) 1.0 for pinned agents, 0.0 otherwise (the paper's first l agents).
+        lam: lambda > 0, the sliding-variable slope and task-space stiffness.
+        c: coupling strength c >= 0 in work time.
+        inverse: ``"exact"`` or ``"damped"``.
+        damping: mu [m] of the damped inverse (ignored for ``"exact"``).
+    """
+
+    k: jnp.ndarray
+    pinned: jnp.ndarray
+    lam: jnp.ndarray
+    c: jnp.ndarray
+    damping: jnp.ndarray
+    inverse: str = eqx.field(static=True, default="exact")
+
+    @classmethod
+    def build(cls, *, k, pinned, lam, c, inverse="exact", damping=0.0) -> PinningControl:
+        pinned = np.asarray(pinned, dtype=float)
+        k = np.broadcast_to(np.asarray(k, dtype=float), pinned.shape)
+        if inverse not in INVERSES:
+            raise SimulationError(f"inverse = {inverse!r}: expected one of {', '.join(INVERSES)}")
+        if inverse == "damped" and not damping > 0:
+            raise SimulationError(f"damping = {damping!r}: the damped inverse needs damping > 0")
+        return cls(
+            k=jnp.asarray(k),
+            pinned=jnp.asarray(pinned),
+            lam=jnp.asarray(float(lam)),
+            c=jnp.asarray(float(c)),
+            damping=jnp.asarray(float(damping)),
+            inverse=inverse,
+        )
+
+    def solve_jacobian(self, jac: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
+        """J^{-1} v for one agent (exact, pseudo- or damped inverse)."""
+        m, n = jac.shape
+        if self.inverse == "damped":
+            jjt = jac @ jac.T + self.damping**2 * jnp.eye(m)
+            return jac.T @ jnp.linalg.solve(jjt, v)
+        if m == n:
+            return jnp.linalg.solve(jac, v)
+        return jac.T @ jnp.linalg.solve(jac @ jac.T, v)
+
+    def torques(self, work, x, dx, jac, xd, dxd, coupling: EdgeCoupling):
+        """Coupling and control torques of all agents at one instant.
+
+        Args:
+            work: scalar bool/float, 1 in work time and 0 in rest time.
+            x, dx: (N, m) end-effector positions and velocities.
+            jac: (N, m, n) Jacobians.
+            xd, dxd: (m,) desired position and velocity.
+        Returns:
+            (coupling_torque, u, s), each (N, n).
+        """
+        e = x - xd
+        de = dx - dxd
+        s = jax.vmap(self.solve_jacobian)(jac, de + self.lam * e)
+        work = jnp.asarray(work, dtype=x.dtype)
+        tau_coupling = (work * self.c) * coupling.consensus(s)
+        jt_e = jnp.einsum("imn,im->in", jac, e)
+        u = (work * self.pinned * self.k)[:, None] * (-s) - (
+            work * self.pinned * self.lam
+        )[:, None] * jt_e
+        return tau_coupling, u, s

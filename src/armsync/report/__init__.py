@@ -1,0 +1,1 @@
+"""Reports: writing runs to disk and reproducing papers (tables and figures)."""

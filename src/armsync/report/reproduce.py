@@ -1,0 +1,217 @@
+"""Reproduce the seed paper's Section 5 from the built-in scenarios.
+
+Each built-in runs as the paper writes it (exact J^{-1}); a run that stops at a singular
+Jacobian runs again with the damped inverse, and both are reported and plotted with their
+labels. Every claim of the paper's example is set against what armsync measured, with a
+verdict: ``holds``, ``does not hold`` or ``not tested here`` (with the reason).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from armsync.graph import Digraph
+from armsync.metrics import json_safe
+from armsync.report.run_outputs import write_run
+from armsync.result import Result, write_text_atomic
+from armsync.scenario import load_scenario, run_scenario
+
+PAPER_SCENARIOS = ("paper-fig4", "paper-fig5", "paper-continuous")
+
+# What the paper prints (Section 5). These are the claims under test, not results.
+PAPER_LAPLACIAN = np.array(
+    [
+        [0, 0, 0, 0, 0, 0],
+        [0, 0, 0, 0, 0, 0],
+        [0, 0, 1, 0, -1, 0],
+        [-1, 0, 0, 1, 0, 0],
+        [-1, -1, 0, -1, 3, 0],
+        [0, 0, -1, 0, -1, 2],
+    ],
+    dtype=float,
+)
+PAPER_DEGREE_DIFFERENCES = [2, 1, 0, 0, -1, -2]
+PAPER_OMEGA = (0.6, 1.15)
+PAPER_FIG4_BOUND = 0.03  # "||x_i(t) - x_d(t)|| <= 0.03", Section 5
+# Theorem 4.1 arithmetic of Section 5 from the paper's printed bounds (eps = 10,
+# Mbar = 8.8, Mlow = 0.15, Jbar = 2.8); computed bounds are issue 3's `armsync design`.
+PAPER_EPS, PAPER_MBAR, PAPER_MLOW, PAPER_JBAR = 10.0, 8.8, 0.15, 2.8
+PAPER_XI2, PAPER_XI1 = 80.0, 74.0
+
+
+def reproduce_paper(out_dir, *, progress: bool = False,
+                    log: Callable[[str], None] = print) -> dict:
+    """Run the three built-ins, write results, figures and the claims table into out_dir."""
+    from armsync import plots
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs: dict[str, dict] = {}
+    results: dict[str, Result] = {}
+    for name in PAPER_SCENARIOS:
+        scenario = load_scenario(name)
+        attempts = [scenario]
+        log(f"[{name}] {scenario.description}")
+        result = _run_logged(scenario, progress, log)
+        runs[name] = {"exact": _save(result, scenario, out / name, "exact")}
+        results[f"{name}-exact"] = result
+        if result.status.code == "singular":
+            log(f"[{name}] exact inverse stopped: {result.status.message}")
+            damped = scenario.with_inverse("damped")
+            attempts.append(damped)
+            log(f"[{name}] rerunning with the damped inverse (mu = {damped.control.damping:g} m)")
+            result_d = _run_logged(damped, progress, log)
+            runs[name]["damped"] = _save(result_d, damped, out / name, "damped")
+            results[f"{name}-damped"] = result_d
+
+    figures = [str(p) for p in plots.plot_reproduction(results, out / "figures")]
+    for name in PAPER_SCENARIOS:
+        variants = [k for k in results if k.startswith(name + "-")]
+        if len(variants) > 1:
+            figures.append(str(plots.plot_comparison(
+                [results[k] for k in variants], out / "figures" / f"{name}-exact-vs-damped.png",
+                labels=[results[k].metadata["label"] for k in variants],
+                title=f"{name}: exact vs damped inverse")))
+    best4 = _preferred(results, "paper-fig4")
+    bestc = _preferred(results, "paper-continuous")
+    figures.append(str(plots.plot_comparison(
+        [results[best4], results[bestc]], out / "figures" / "intermittent-vs-continuous.png",
+        labels=[results[best4].metadata["label"], results[bestc].metadata["label"]],
+        title="Intermittent law (9) vs continuous law (28), Fig. 4 gains")))
+
+    claims = paper_claims(runs)
+    report = dict(claims=claims, runs=runs, figures=figures)
+    write_text_atomic(out / "reproduce.json", json.dumps(json_safe(report), indent=2) + "\n")
+    table = format_claims(claims) + "\n\n" + format_timings(runs)
+    write_text_atomic(out / "reproduce.md", table + "\n")
+    log("")
+    log(table)
+    return report
+
+
+def _run_logged(scenario, progress, log) -> Result:
+    result = run_scenario(scenario, progress=progress)
+    t = result.timings
+    log(f"    status {result.status.code}: compile {t['compile_s']:.2f} s, "
+        f"run {t['run_s']:.2f} s, {result.stats.get('num_steps', '?')} steps")
+    return result
+
+
+def _save(result: Result, scenario, folder: Path, variant: str) -> dict:
+    metrics = write_run(result, folder, settle_time=scenario.settle_time, csv=True, stem=variant)
+    metrics["label"] = result.metadata["label"]
+    return metrics
+
+
+def _preferred(results: dict, name: str) -> str:
+    """The exact-inverse run if it completed, else the damped one."""
+    exact = f"{name}-exact"
+    if results[exact].status.ok or f"{name}-damped" not in results:
+        return exact
+    return f"{name}-damped"
+
+
+def paper_claims(runs: dict) -> list[dict]:
+    """Each claim of Section 5 against a measured or computed value."""
+    scenario = load_scenario("paper-fig4")
+    graph: Digraph = scenario.graph
+    t0, t1 = scenario.t_span
+    claims = []
+
+    def add(claim, printed, measured, holds, note=""):
+        verdict = "not tested here" if holds is None else ("holds" if holds else "does not hold")
+        claims.append(dict(claim=claim, paper=printed, measured=measured, verdict=verdict,
+                           note=note))
+
+    lap = graph.laplacian()
+    add("Laplacian of Fig. 2 equals the printed L_A", "L_A (Section 5)",
+        f"max |L - L_A| = {np.max(np.abs(lap - PAPER_LAPLACIAN)):g}",
+        bool(np.array_equal(lap, PAPER_LAPLACIAN)))
+    dd = [int(v) for v in graph.degree_difference()]
+    add("degree differences of the six agents", "2, 1, 0, 0, -1, -2",
+        ", ".join(map(str, dd)), dd == PAPER_DEGREE_DIFFERENCES)
+    add("Fig. 2 has no directed spanning tree", "no spanning tree",
+        "spanning tree" if graph.has_spanning_tree() else "no spanning tree",
+        not graph.has_spanning_tree())
+    order = [int(i) + 1 for i in graph.pinning_order()]
+    add("Remark 4.1 pins the first l agents (l = 5 and l = 3)", "1-5; 1-3",
+        f"order {order}", order[:5] == [1, 2, 3, 4, 5])
+    w1, w2 = scenario.schedule.omega1(t0, t1), scenario.schedule.omega2(t0, t1)
+    add("omega1, omega2 of the work/rest pattern", "0.6, 1.15", f"{w1:.6g}, {w2:.6g}",
+        bool(np.isclose(w1, PAPER_OMEGA[0]) and np.isclose(w2, PAPER_OMEGA[1])))
+
+    xi2_min = (4 * PAPER_EPS + PAPER_JBAR**2) / (4 * PAPER_MLOW)
+    add("xi2 >= 79.7 (eq. 14, printed bounds, eps = 10)", ">= 79.7", f">= {xi2_min:.4f}",
+        bool(abs(xi2_min - 79.7) < 0.05), "from the paper's Mlow = 0.15, Jbar = 2.8")
+    xi1_min = PAPER_XI2 * (PAPER_OMEGA[1] - PAPER_OMEGA[0]) / PAPER_OMEGA[0]
+    add("xi1 > 73.3 for xi2 = 80 (rho > 0)", "> 73.3", f"> {xi1_min:.4f}",
+        bool(abs(xi1_min - 73.3) < 0.05))
+    add("lambda >= 37 for xi1 = 74 (A2)", ">= 37", f">= {PAPER_XI1 / 2:g}",
+        PAPER_XI1 / 2 <= 37)
+    spec = scenario.control
+    sym = 0.5 * (lap + lap.T)
+    lam_min = float(np.linalg.eigvalsh(spec.c * sym + np.diag(spec.k)
+                                       - PAPER_EPS / 2 * np.eye(len(spec.k)))[0])
+    rhs = PAPER_MBAR * PAPER_XI1 / 2
+    add("A1: lambda_min(c L^S + K - eps/2 I) = 326.8 >= Mbar xi1 / 2 = 325.6",
+        "326.8 >= 325.6", f"{lam_min:.4f} >= {rhs:.4f}: {lam_min >= rhs}",
+        bool(abs(lam_min - 326.8) < 0.05 and lam_min >= rhs),
+        "with the paper's Mbar = 8.8; a computed Mbar is issue 3's `armsync design`")
+
+    for name, claim, printed in (
+        ("paper-fig4", "Fig. 4: all errors <= 0.03 after the transient (l = 5)", "<= 0.03"),
+        ("paper-fig5", "Fig. 5: small tracking error with l = 3 (gains outside Thm 4.1)",
+         "small (compared here with 0.03)"),
+        ("paper-continuous", "law (28) tracks with the Fig. 4 gains (implied)",
+         "tracks (compared here with 0.03)"),
+    ):
+        for variant, metrics in runs[name].items():
+            err = metrics["overall"]["max_error_after_t0"]
+            status = metrics["status"]
+            if status != "ok":
+                add(f"{claim} [{variant} inverse]", printed,
+                    f"run stopped: {metrics['status_message']}", False if variant == "damped"
+                    else None, "the exact inverse cannot continue past a singular J")
+                continue
+            add(f"{claim} [{variant} inverse]", printed,
+                f"max error for t >= {metrics['settle_time']:g} s: {err:.3g} m",
+                bool(err <= PAPER_FIG4_BOUND),
+                f"work {metrics['overall']['max_error_after_t0_work']:.3g} m, "
+                f"rest {_fmt(metrics['overall']['max_error_after_t0_rest'])} m")
+    f4 = runs["paper-fig4"]["exact"]["transmission_fraction"]
+    fc = runs["paper-continuous"]["exact"]["transmission_fraction"]
+    add("intermittent control transmits x_d less often than law (28)",
+        "greatly reduces transmission", f"{f4:.3f} of the time vs {fc:.3f}", f4 < fc)
+    return claims
+
+
+def _fmt(v):
+    return "n/a" if v is None else f"{v:.3g}"
+
+
+def format_claims(claims: list[dict]) -> str:
+    rows = [("claim", "paper", "measured", "verdict")] + [
+        (c["claim"], c["paper"], c["measured"], c["verdict"]) for c in claims
+    ]
+    return _markdown(rows)
+
+
+def format_timings(runs: dict) -> str:
+    rows = [("scenario", "inverse", "status", "compile [s]", "run [s]", "steps", "rejected")]
+    for name, variants in runs.items():
+        for variant, m in variants.items():
+            rows.append((name, variant, m["status"], f"{m['timings']['compile_s']:.2f}",
+                         f"{m['timings']['run_s']:.3f}", str(m["stats"].get("num_steps")),
+                         str(m["stats"].get("num_rejected_steps"))))
+    return _markdown(rows)
+
+
+def _markdown(rows) -> str:
+    widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
+    line = lambda r: "| " + " | ".join(str(v).ljust(w) for v, w in zip(r, widths)) + " |"  # noqa: E731
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return "\n".join([line(rows[0]), sep] + [line(r) for r in rows[1:]])

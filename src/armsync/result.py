@@ -1,0 +1,174 @@
+"""Result of one simulation: time series, status and everything that produced them.
+
+Arrays are NumPy (off the hot path). Shapes: T saved instants, N agents, n joints, m task
+coordinates. ``to_xarray`` gives a Dataset with dimensions (time, agent, joint, task);
+agents are labelled from 1 as in the paper.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+STATUS_CODES = ("ok", "singular", "diverged", "max_steps", "failed")
+
+
+@dataclasses.dataclass(frozen=True)
+class Status:
+    """How a run ended. ``code`` is one of STATUS_CODES; ``t`` is where integration stopped
+    [s]; ``agent`` (1-based) is the agent the failure is attributed to, if any."""
+
+    code: str
+    message: str
+    t: float
+    agent: int | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.code == "ok"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Result:
+    """Time series and metadata of a run.
+
+    Attributes:
+        t: (T,) saved instants [s]; the last is where integration stopped.
+        q, dq: (T, N, n) joint angles [rad] and speeds [rad/s].
+        effort: (T, N) running integral of |u_i|^2 [N^2 m^2 s].
+        x: (T, N, m) end-effector positions; xd: (T, m) desired positions [m].
+        u: (T, N, n) pinning control torques; coupling: (T, N, n) coupling torques [N m].
+        manipulability: (T, N) |det J_i| (sqrt(det J J^T) for redundant arms).
+        work: (T,) True in work time.
+        status: how the run ended.
+        t_span: the requested (t0, t1).
+        work_fraction: fraction of [t0, t1] in work time (from the schedule, exact).
+        solver, stats, timings, metadata: what produced the run.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    effort: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    u: np.ndarray
+    coupling: np.ndarray
+    manipulability: np.ndarray
+    work: np.ndarray
+    status: Status
+    t_span: tuple[float, float]
+    work_fraction: float
+    solver: dict
+    stats: dict
+    timings: dict
+    metadata: dict
+
+    @property
+    def error(self) -> np.ndarray:
+        """(T, N) tracking error norms ||x_i - x_d|| [m]."""
+        return np.linalg.norm(self.x - self.xd[:, None, :], axis=-1)
+
+    @property
+    def n_agents(self) -> int:
+        return self.q.shape[1]
+
+    def to_xarray(self):
+        import xarray as xr
+
+        n_agents, n_dof = self.q.shape[1:]
+        m = self.x.shape[-1]
+        coords = dict(
+            time=self.t,
+            agent=np.arange(1, n_agents + 1),
+            joint=np.arange(1, n_dof + 1),
+            task=np.arange(1, m + 1),
+        )
+        tna = ("time", "agent")
+        data = dict(
+            q=(("time", "agent", "joint"), self.q, {"units": "rad"}),
+            dq=(("time", "agent", "joint"), self.dq, {"units": "rad/s"}),
+            x=(("time", "agent", "task"), self.x, {"units": "m"}),
+            xd=(("time", "task"), self.xd, {"units": "m"}),
+            error=(tna, self.error, {"units": "m", "long_name": "||x_i - x_d||"}),
+            u=(("time", "agent", "joint"), self.u, {"units": "N m"}),
+            coupling=(("time", "agent", "joint"), self.coupling, {"units": "N m"}),
+            effort=(tna, self.effort, {"long_name": "int |u_i|^2 dt"}),
+            manipulability=(tna, self.manipulability, {"long_name": "|det J_i|"}),
+            work=(("time",), self.work.astype(np.int8), {"long_name": "1 in work time"}),
+        )
+        attrs = dict(
+            status=self.status.code,
+            status_message=self.status.message,
+            status_t=self.status.t,
+            status_agent=-1 if self.status.agent is None else self.status.agent,
+            t0=self.t_span[0],
+            t1=self.t_span[1],
+            work_fraction=self.work_fraction,
+            solver=json.dumps(self.solver),
+            stats=json.dumps(self.stats),
+            timings=json.dumps(self.timings),
+            metadata=json.dumps(self.metadata, default=str),
+        )
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def save_netcdf(self, path) -> Path:
+        """Write the Dataset to ``path`` atomically (temporary file, then rename)."""
+        ds = self.to_xarray()
+        return _atomic_write(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+
+    def save_csv(self, path) -> Path:
+        """Long format, one row per (time, agent): t, agent, x_1..x_m, xd_1..xd_m, error."""
+        m = self.x.shape[-1]
+        err = self.error
+
+        def write(tmp):
+            with open(tmp, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(
+                    ["t", "agent", *[f"x_{k + 1}" for k in range(m)],
+                     *[f"xd_{k + 1}" for k in range(m)], "error"]
+                )
+                for it, t in enumerate(self.t):
+                    xd = [repr(float(v)) for v in self.xd[it]]
+                    for i in range(self.n_agents):
+                        w.writerow(
+                            [repr(float(t)), i + 1, *[repr(float(v)) for v in self.x[it, i]],
+                             *xd, repr(float(err[it, i]))]
+                        )
+
+        return _atomic_write(Path(path), write)
+
+
+def _atomic_write(path: Path, write) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        # mkstemp creates 0600; results are meant to be shared like any other file.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write text to ``path`` atomically."""
+
+    def write(tmp):
+        with open(tmp, "w") as fh:
+            fh.write(text)
+
+    return _atomic_write(Path(path), write)

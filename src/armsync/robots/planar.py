@@ -1,0 +1,286 @@
+"""Planar n-link revolute arm: closed-form M(q), C(q, dq), g(q), h(q), J(q).
+
+The arm moves in a vertical plane; joint k rotates link k about the end of link k-1, and the
+absolute angle of link k is phi_k = q_1 + ... + q_k. Link k has length l_k, mass m_k, centre
+of mass at distance lc_k from its joint and inertia I_k about its centre of mass.
+
+Closed form used throughout. With T[i, a] = 1 if a >= i (upper-triangular ones) and the
+constant symmetric matrix
+
+    G[a, b] = sum_{k >= max(a, b)} m_k r_{k,a} r_{k,b},   r_{k,a} = l_a (a < k), lc_k (a = k),
+
+the inertia matrix is
+
+    M(q) = T (G o cos(phi_a - phi_b)) T^T + Ibar,   Ibar[i, j] = sum_{k >= max(i, j)} I_k,
+
+and its partial derivatives are dM/dq_k = -T (G o sin(phi_a - phi_b) o D_k) T^T with
+D_k[a, b] = [k <= a] - [k <= b]. C is built from them with Christoffel symbols of the first
+kind, so that Mdot - 2C is skew-symmetric (the paper's Property 3.1). For n = 2 this is exactly
+the paper's Section 5 model with theta_1 = I_1 + I_2 + m_1 lc_1^2 + m_2 (l_1^2 + lc_2^2),
+theta_2 = m_2 l_1 lc_2, theta_3 = I_2 + m_2 lc_2^2.
+
+Task space: ``"position"`` is the end-effector point (x, y) (paper eq. (3)); ``"pose"`` adds
+the end-effector orientation phi_n, so a 3-link arm has a square Jacobian. With more joints
+than task coordinates the arm is redundant and armsync uses a pseudo-inverse of J.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from armsync import _jax  # noqa: F401
+from armsync.errors import RobotError
+
+TASK_SPACES = ("position", "pose")
+STANDARD_GRAVITY = 9.81  # m/s^2
+
+
+class PlanarArm(eqx.Module):
+    """A planar revolute arm with n links.
+
+    Array fields have shape ``(n,)`` for one arm, or ``(N, n)`` when N heterogeneous arms of
+    the same family are stacked into one pytree (see :func:`stack_arms`); the methods below
+    take one arm's ``q`` and are vmapped over agents by the simulator.
+
+    Attributes:
+        link_lengths: l_k [m].
+        link_masses: m_k [kg].
+        com_distances: lc_k, from joint k to the centre of mass of link k [m].
+        inertias: I_k about the centre of mass [kg m^2].
+        gravity: g [m/s^2], acting along -y in the plane of the arm.
+        task: ``"position"`` (x, y) or ``"pose"`` (x, y, phi).
+    """
+
+    link_lengths: jnp.ndarray
+    link_masses: jnp.ndarray
+    com_distances: jnp.ndarray
+    inertias: jnp.ndarray
+    gravity: jnp.ndarray
+    task: str = eqx.field(static=True, default="position")
+
+    @classmethod
+    def from_parameters(
+        cls,
+        *,
+        link_lengths: Sequence[float],
+        link_masses: Sequence[float],
+        com_distances: Sequence[float],
+        inertias: Sequence[float] | None = None,
+        gravity: float = STANDARD_GRAVITY,
+        task: str = "position",
+        field: str = "robot",
+    ) -> PlanarArm:
+        """Build and validate one arm. ``inertias`` defaults to I_k = m_k lc_k^2 / 3, the
+        paper's choice (Section 5)."""
+        lengths = _positive_vector(link_lengths, f"{field}.link_lengths")
+        n = lengths.size
+        masses = _positive_vector(link_masses, f"{field}.link_masses", n)
+        lc = _positive_vector(com_distances, f"{field}.com_distances", n)
+        for k in range(n):
+            if lc[k] > lengths[k]:
+                raise RobotError(
+                    f"{field}.com_distances[{k + 1}] = {lc[k]:g} exceeds the link length "
+                    f"{lengths[k]:g}; the centre of mass must lie on the link"
+                )
+        if inertias is None:
+            inert = masses * lc**2 / 3.0
+        else:
+            inert = _positive_vector(inertias, f"{field}.inertias", n, allow_zero=True)
+        if not np.isfinite(gravity) or gravity < 0:
+            raise RobotError(f"{field}.gravity = {gravity!r}: expected a finite number >= 0")
+        if task not in TASK_SPACES:
+            raise RobotError(f"{field}.task = {task!r}: expected one of {', '.join(TASK_SPACES)}")
+        task_dim = 2 if task == "position" else 3
+        if n < task_dim:
+            raise RobotError(
+                f"{field}: a {n}-link arm cannot reach a {task_dim}-dimensional task space "
+                f"({task!r}); it needs at least {task_dim} links"
+            )
+        return cls(
+            link_lengths=jnp.asarray(lengths),
+            link_masses=jnp.asarray(masses),
+            com_distances=jnp.asarray(lc),
+            inertias=jnp.asarray(inert),
+            gravity=jnp.asarray(float(gravity)),
+            task=task,
+        )
+
+    # --- sizes -------------------------------------------------------------------------
+    @property
+    def n_dof(self) -> int:
+        return self.link_lengths.shape[-1]
+
+    @property
+    def task_dim(self) -> int:
+        return 2 if self.task == "position" else 3
+
+    # --- constant parts of the closed form ---------------------------------------------
+    def _lever_arms(self) -> jnp.ndarray:
+        """r[k, a]: lever of link a in the position of the centre of mass of link k."""
+        n = self.n_dof
+        a = jnp.arange(n)
+        below = a[None, :] < a[:, None]
+        on = a[None, :] == a[:, None]
+        return jnp.where(below, self.link_lengths[None, :], 0.0) + jnp.where(
+            on, self.com_distances[:, None], 0.0
+        )
+
+    def _gram(self) -> jnp.ndarray:
+        """G[a, b] = sum_k m_k r[k, a] r[k, b] (r[k, a] = 0 for a > k)."""
+        r = self._lever_arms()
+        return jnp.einsum("k,ka,kb->ab", self.link_masses, r, r)
+
+    def _inertia_offset(self) -> jnp.ndarray:
+        """Ibar[i, j] = sum_{k >= max(i, j)} I_k."""
+        tail = jnp.cumsum(self.inertias[::-1])[::-1]
+        n = self.n_dof
+        idx = jnp.maximum(jnp.arange(n)[:, None], jnp.arange(n)[None, :])
+        return tail[idx]
+
+    # --- dynamics ----------------------------------------------------------------------
+    def mass_matrix(self, q: jnp.ndarray) -> jnp.ndarray:
+        """M(q), shape (n, n), symmetric positive definite [kg m^2]."""
+        phi = jnp.cumsum(q)
+        diff = phi[:, None] - phi[None, :]
+        tri = _upper_ones(self.n_dof)
+        return tri @ (self._gram() * jnp.cos(diff)) @ tri.T + self._inertia_offset()
+
+    def mass_matrix_derivatives(self, q: jnp.ndarray) -> jnp.ndarray:
+        """dM[i, j, k] = dM_ij / dq_k, shape (n, n, n)."""
+        n = self.n_dof
+        phi = jnp.cumsum(q)
+        diff = phi[:, None] - phi[None, :]
+        tri = _upper_ones(n)
+        # D[k, a, b] = [k <= a] - [k <= b]
+        reach = (jnp.arange(n)[:, None] <= jnp.arange(n)[None, :]).astype(q.dtype)
+        d = reach[:, :, None] - reach[:, None, :]
+        inner = -self._gram()[None] * jnp.sin(diff)[None] * d
+        return jnp.einsum("ia,kab,jb->ijk", tri, inner, tri)
+
+    def mass_matrix_dot(self, q: jnp.ndarray, dq: jnp.ndarray) -> jnp.ndarray:
+        """Mdot = sum_k dM/dq_k dq_k, shape (n, n)."""
+        return self.mass_matrix_derivatives(q) @ dq
+
+    def coriolis(self, q: jnp.ndarray, dq: jnp.ndarray) -> jnp.ndarray:
+        """C(q, dq) from Christoffel symbols, shape (n, n):
+        C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k."""
+        dm = self.mass_matrix_derivatives(q)
+        christoffel = 0.5 * (dm + jnp.swapaxes(dm, 1, 2) - jnp.transpose(dm, (2, 1, 0)))
+        return christoffel @ dq
+
+    def coriolis_force(self, q: jnp.ndarray, dq: jnp.ndarray) -> jnp.ndarray:
+        """C(q, dq) dq, shape (n,) [N m]."""
+        return self.coriolis(q, dq) @ dq
+
+    def gravity_torque(self, q: jnp.ndarray) -> jnp.ndarray:
+        """g(q) = dU/dq with U = sum_k m_k g y_k (gravity along -y), shape (n,) [N m]."""
+        phi = jnp.cumsum(q)
+        # y-coordinate of the centre of mass of link k depends on phi_a through r[k, a].
+        lever = self.gravity * (self.link_masses @ self._lever_arms())  # sum_k m_k g r[k, a]
+        return _upper_ones(self.n_dof) @ (lever * jnp.cos(phi))
+
+    def kinetic_energy(self, q: jnp.ndarray, dq: jnp.ndarray) -> jnp.ndarray:
+        """1/2 dq^T M(q) dq [J]."""
+        return 0.5 * dq @ self.mass_matrix(q) @ dq
+
+    # --- kinematics --------------------------------------------------------------------
+    def position(self, q: jnp.ndarray) -> jnp.ndarray:
+        """h(q): end-effector (x, y) [m], with the orientation phi_n [rad] for ``"pose"``."""
+        phi = jnp.cumsum(q)
+        xy = jnp.stack([self.link_lengths @ jnp.cos(phi), self.link_lengths @ jnp.sin(phi)])
+        if self.task == "pose":
+            return jnp.concatenate([xy, phi[-1:]])
+        return xy
+
+    def jacobian(self, q: jnp.ndarray) -> jnp.ndarray:
+        """J(q) = dh/dq, shape (task_dim, n). Column j: sum_{a >= j} l_a (-sin phi_a, cos phi_a)."""
+        phi = jnp.cumsum(q)
+        tri = _upper_ones(self.n_dof)
+        jx = -tri @ (self.link_lengths * jnp.sin(phi))
+        jy = tri @ (self.link_lengths * jnp.cos(phi))
+        rows = [jx, jy]
+        if self.task == "pose":
+            rows.append(jnp.ones_like(q))
+        return jnp.stack(rows)
+
+    def reach(self) -> jnp.ndarray:
+        """Sum of link lengths [m]: no task-space point farther than this is reachable."""
+        return jnp.sum(self.link_lengths, axis=-1)
+
+
+def _upper_ones(n: int) -> jnp.ndarray:
+    """T[i, a] = 1 if a >= i."""
+    return jnp.triu(jnp.ones((n, n)))
+
+
+def _positive_vector(values, field: str, n: int | None = None, *, allow_zero: bool = False):
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise RobotError(f"{field} = {values!r}: expected a list of numbers") from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise RobotError(f"{field} = {values!r}: expected a non-empty list of numbers")
+    if n is not None and arr.size != n:
+        raise RobotError(f"{field} has {arr.size} entries; expected {n} (one per link)")
+    for k, v in enumerate(arr):
+        if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+            bound = ">= 0" if allow_zero else "> 0"
+            raise RobotError(f"{field}[{k + 1}] = {v!r}: expected a finite number {bound}")
+    return arr
+
+
+def paper_arms() -> tuple[PlanarArm, PlanarArm]:
+    """The two arms of the paper's Section 5: robots 1, 3, 5 and robots 2, 4, 6.
+
+    Robot 2's parameters are robot 1's scaled by (0.9, 1.1) for masses and lengths and by
+    (0.95, 1.05) for the centre-of-mass distances; inertias are m lc^2 / 3.
+    """
+    m1, m2, l1, l2, lc1, lc2 = 2.2, 1.8, 1.5, 1.2, 0.6, 0.5
+    first = PlanarArm.from_parameters(
+        link_lengths=[l1, l2], link_masses=[m1, m2], com_distances=[lc1, lc2]
+    )
+    second = PlanarArm.from_parameters(
+        link_lengths=[0.9 * l1, 1.1 * l2],
+        link_masses=[0.9 * m1, 1.1 * m2],
+        com_distances=[0.95 * lc1, 1.05 * lc2],
+    )
+    return first, second
+
+
+def stack_arms(arms: Sequence[PlanarArm]) -> PlanarArm:
+    """Stack N arms of the same number of links and task space into one pytree whose array
+    fields have a leading agent axis (so the closed loop vmaps instead of looping)."""
+    if not arms:
+        raise RobotError("at least one robot is needed")
+    n, task = arms[0].n_dof, arms[0].task
+    for i, arm in enumerate(arms):
+        if arm.n_dof != n or arm.task != task:
+            raise RobotError(
+                f"agents[{i + 1}] has a {arm.n_dof}-link arm with task {arm.task!r}; all agents "
+                f"of one network must share the number of links ({n}) and task space ({task!r}) "
+                "because the coupling adds their joint-space sliding variables"
+            )
+    return PlanarArm(
+        link_lengths=jnp.stack([a.link_lengths for a in arms]),
+        link_masses=jnp.stack([a.link_masses for a in arms]),
+        com_distances=jnp.stack([a.com_distances for a in arms]),
+        inertias=jnp.stack([a.inertias for a in arms]),
+        gravity=jnp.stack([a.gravity for a in arms]),
+        task=task,
+    )
+
+
+def unstack_arm(arms: PlanarArm, i: int) -> PlanarArm:
+    """Agent i's arm (0-based) from a stacked pytree."""
+    return PlanarArm(
+        link_lengths=arms.link_lengths[i],
+        link_masses=arms.link_masses[i],
+        com_distances=arms.com_distances[i],
+        inertias=arms.inertias[i],
+        gravity=arms.gravity[i],
+        task=arms.task,
+    )

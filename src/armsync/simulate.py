@@ -1,0 +1,377 @@
+"""The closed loop of a network of arms under pinning control, integrated with diffrax.
+
+State per agent: joint angles q_i, joint velocities dq_i and the control effort
+E_i = int |u_i|^2 dt (integrated with the state so that the effort metric is exact across
+switches rather than a quadrature of saved samples).
+
+    M_i(q_i) ddq_i = coupling_i + u_i - C_i(q_i, dq_i) dq_i          eqs. (7)-(9)
+
+Known switching instants of the schedule are the step-size controller's jump times, so no
+step ever straddles a work/rest boundary. The run stops early, keeping what it computed, if
+an agent's Jacobian becomes singular (``|det J_i|``, or sqrt(det J_i J_i^T) for a redundant
+arm, falls to the threshold; located by root finding on the solver's interpolant), if the
+state becomes non-finite or a joint speed exceeds the blow-up limit, or if the step budget
+is spent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from collections.abc import Callable
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from armsync import _jax  # noqa: F401
+from armsync.control.pinning import EdgeCoupling, PinningControl
+from armsync.errors import SimulationError
+from armsync.result import Result, Status
+from armsync.schedule import Schedule, work_indicator
+
+SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "kvaerno5": diffrax.Kvaerno5,
+}
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SolverOptions:
+    """How to integrate.
+
+    Attributes:
+        method: one of ``SOLVERS``. Tsit5 is the default: on the paper's cases a prototype
+            found it the fastest at 1e-8 accuracy; Kvaerno5 rejected about half its steps at
+            the switches (see docs/solvers.md once the work-precision study lands).
+        rtol, atol: local error tolerances of the adaptive controller. The defaults keep the
+            task-space error of the paper's runs well below 1e-6 m against a 1e-12 reference.
+        dt0: first step (None: chosen by the solver).
+        max_steps: step budget; when spent the run stops with status ``max_steps``.
+        singular_threshold: stop with status ``singular`` when an agent's |det J| (in m^n;
+            sqrt(det J J^T) for redundant arms) falls to this. None disables the watch.
+        speed_limit: stop with status ``diverged`` when a joint speed exceeds this [rad/s].
+    """
+
+    method: str = "tsit5"
+    rtol: float = 1e-9
+    atol: float = 1e-11
+    dt0: float | None = None
+    max_steps: int = 2_000_000
+    singular_threshold: float | None = 1e-3
+    speed_limit: float = 1e4
+
+    def __post_init__(self):
+        if self.method not in SOLVERS:
+            raise SimulationError(
+                f"solver.method = {self.method!r}: expected one of {', '.join(SOLVERS)}"
+            )
+        for name in ("rtol", "atol", "speed_limit"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise SimulationError(f"solver.{name} = {v!r}: expected a number > 0")
+        if self.dt0 is not None and not (np.isfinite(self.dt0) and self.dt0 > 0):
+            raise SimulationError(f"solver.dt0 = {self.dt0!r}: expected a number > 0")
+        if not (isinstance(self.max_steps, int) and self.max_steps > 0):
+            raise SimulationError(
+                f"solver.max_steps = {self.max_steps!r}: expected a positive integer"
+            )
+        th = self.singular_threshold
+        if th is not None and not (np.isfinite(th) and th >= 0):
+            raise SimulationError(
+                f"solver.singular_threshold = {th!r}: expected a number >= 0 (0 or None: off)"
+            )
+
+
+class Network(eqx.Module):
+    """N arms (one stacked pytree, leading agent axis) and the digraph that couples them."""
+
+    arms: eqx.Module
+    coupling: EdgeCoupling
+
+    @property
+    def n_agents(self) -> int:
+        return self.coupling.n_agents
+
+
+class _Args(eqx.Module):
+    network: Network
+    control: PinningControl
+    desired: eqx.Module
+    starts: jnp.ndarray
+    ends: jnp.ndarray
+
+
+def _kinematics(arms, q, dq):
+    """Per-agent x, dx, J, M, C dq, manipulability, vmapped over the stacked arms."""
+
+    def one(arm, qi, dqi):
+        jac = arm.jacobian(qi)
+        if jac.shape[0] == jac.shape[1]:
+            manip = jnp.abs(jnp.linalg.det(jac))
+        else:
+            manip = jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
+        return (
+            arm.position(qi),
+            jac @ dqi,
+            jac,
+            arm.mass_matrix(qi),
+            arm.coriolis_force(qi, dqi),
+            manip,
+        )
+
+    return jax.vmap(one)(arms, q, dq)
+
+
+def _desired_state(desired, t):
+    return jax.jvp(desired.position, (t,), (jnp.ones_like(t),))
+
+
+def closed_loop(t, y, args: _Args, work=None):
+    """Right-hand side of the closed loop, and the signals at (t, y).
+
+    ``work`` overrides the schedule (used by independent reference integrations that set the
+    mode per interval). Returns (dy, signals) with signals a dict of per-agent arrays.
+    """
+    q, dq, _ = y
+    x, dx, jac, mass, cdq, manip = _kinematics(args.network.arms, q, dq)
+    xd, dxd = _desired_state(args.desired, t)
+    if work is None:
+        work = work_indicator(t, args.starts, args.ends)
+    tau_c, u, s = args.control.torques(work, x, dx, jac, xd, dxd, args.network.coupling)
+    ddq = jnp.linalg.solve(mass, (tau_c + u - cdq)[..., None])[..., 0]
+    dy = (dq, ddq, jnp.sum(u**2, axis=-1))
+    signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, manip=manip, work=work)
+    return dy, signals
+
+
+def vector_field(t, y, args):
+    return closed_loop(t, y, args)[0]
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
+    """A jitted solve for one solver configuration; JAX re-traces only on new shapes."""
+    solver = SOLVERS[options.method]()
+    threshold = options.singular_threshold or 0.0
+
+    def singular(t, y, args, **kwargs):
+        q, dq, _ = y
+        manip = _kinematics(args.network.arms, q, dq)[-1]
+        return jnp.min(manip) - threshold
+
+    def diverged(t, y, args, **kwargs):
+        q, dq, _ = y
+        finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(dq))
+        return jnp.logical_not(finite) | (jnp.max(jnp.abs(dq)) > options.speed_limit)
+
+    conds = [diverged]
+    if threshold > 0:
+        conds.append(singular)
+    # Newton on the dense interpolant: the singular time is found to ~1e-10 s, far inside
+    # the 1e-3 s that comparisons with other implementations need.
+    event = diffrax.Event(conds, root_finder=optx.Newton(rtol=1e-10, atol=1e-10))
+    meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
+
+    def solve(args: _Args, y0, ts, jump_ts):
+        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol)
+        if has_jumps:
+            controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field),
+            solver,
+            ts[0],
+            ts[-1],
+            options.dt0,
+            y0,
+            args,
+            saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
+            stepsize_controller=controller,
+            event=event,
+            max_steps=options.max_steps,
+            throw=False,
+            progress_meter=meter,
+        )
+        event_flags = jnp.stack([jnp.asarray(m) for m in sol.event_mask]) if sol.event_mask else None
+        (ts_saved, t_final), (ys_saved, y_final) = sol.ts, sol.ys
+        return ts_saved, ys_saved, t_final[0], y_final, sol.result._value, event_flags, sol.stats
+
+    return jax.jit(solve)
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_signals():
+    def signals(args: _Args, ts, ys):
+        return jax.vmap(lambda t, y: closed_loop(t, y, args)[1])(ts, ys)
+
+    return jax.jit(signals)
+
+
+def save_times(t0: float, t1: float, dt: float) -> np.ndarray:
+    """t0, t0 + dt, ..., t1 (t1 always included; the grid is not shifted by round-off)."""
+    n = int(np.floor((t1 - t0) / dt + 1e-9))
+    ts = t0 + dt * np.arange(n + 1)
+    if t1 - ts[-1] > 1e-9 * max(1.0, abs(t1)):
+        ts = np.append(ts, t1)
+    else:
+        ts[-1] = t1
+    return ts
+
+
+def simulate(
+    network: Network,
+    control: PinningControl,
+    schedule: Schedule,
+    desired,
+    t_span: tuple[float, float],
+    *,
+    q0,
+    dq0,
+    solver: SolverOptions = SolverOptions(),
+    save_dt: float = 0.01,
+    progress: bool = False,
+    metadata: dict | None = None,
+) -> Result:
+    """Simulate the network from (q0, dq0) over ``t_span`` and return a :class:`Result`.
+
+    Args:
+        network: arms and digraph.
+        control: gains of law (9) (law (28) when ``schedule`` is always-on).
+        schedule: work/rest schedule; its switching instants are jump times.
+        desired: a :class:`armsync.desired.Trajectory` (x_d in the task space).
+        t_span: (t0, t1) [s].
+        q0, dq0: (N, n) initial joint angles [rad] and speeds [rad/s].
+        solver: integration options.
+        save_dt: interval of the saved time series [s]; switching instants are not added.
+        progress: show a progress bar.
+        metadata: carried into the result (scenario name, source...).
+
+    A run that hits a singular Jacobian, diverges or spends its step budget is not an
+    exception: the result's ``status`` says when, which agent and why, and its arrays hold
+    everything up to then.
+    """
+    t0, t1 = (float(v) for v in t_span)
+    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+        raise SimulationError(f"t_span = {t_span!r}: expected finite t0 < t1")
+    if not (np.isfinite(save_dt) and save_dt > 0):
+        raise SimulationError(f"save_dt = {save_dt!r}: expected a number > 0")
+    n_agents = network.n_agents
+    n_dof = network.arms.link_lengths.shape[-1]
+    q0 = np.asarray(q0, dtype=float)
+    dq0 = np.asarray(dq0, dtype=float)
+    for name, v in (("q0", q0), ("dq0", dq0)):
+        if v.shape != (n_agents, n_dof):
+            raise SimulationError(f"{name} has shape {v.shape}; expected ({n_agents}, {n_dof})")
+        if not np.all(np.isfinite(v)):
+            raise SimulationError(f"{name} has non-finite entries")
+
+    starts, ends = schedule.as_arrays(t0, t1)
+    jumps = np.asarray(schedule.switch_times(t0, t1), dtype=float)
+    args = _Args(network=network, control=control, desired=desired, starts=starts, ends=ends)
+    y0 = (jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents))
+    ts = jnp.asarray(save_times(t0, t1, save_dt))
+
+    manip0 = np.asarray(_kinematics(network.arms, y0[0], y0[1])[-1])
+    th = solver.singular_threshold
+    if th and np.min(manip0) <= th:
+        i = int(np.argmin(manip0))
+        raise SimulationError(
+            f"agents[{i + 1}] starts singular: |det J| = {manip0[i]:.3g} <= threshold {th:g}; "
+            "choose another initial configuration"
+        )
+
+    solve = _compiled_solver(solver, jumps.size > 0, progress)
+    jump_ts = jnp.asarray(jumps) if jumps.size else None
+    start = time.perf_counter()
+    compiled = solve.lower(args, y0, ts, jump_ts).compile()
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    out = compiled(args, y0, ts, jump_ts)
+    ts_saved, ys_saved, t_final, y_final, code, event_flags, stats = jax.block_until_ready(out)
+    run_s = time.perf_counter() - start
+
+    # Saved instants the solve did not reach are filled with inf by diffrax; keep the rest,
+    # plus the state where it stopped when that is not a saved instant (an early stop).
+    t_end = float(t_final)
+    ts_saved = np.asarray(ts_saved)
+    keep = np.flatnonzero(np.isfinite(ts_saved) & (ts_saved <= t_end))
+    t_out = ts_saved[keep]
+    y_out = jax.tree_util.tree_map(lambda a: np.asarray(a)[keep], ys_saved)
+    if t_out.size == 0 or t_out[-1] < t_end:
+        t_out = np.append(t_out, t_end)
+        y_out = jax.tree_util.tree_map(
+            lambda a, b: np.concatenate([a, np.asarray(b)]), y_out, y_final
+        )
+
+    start = time.perf_counter()
+    sig = jax.device_get(_compiled_signals()(args, jnp.asarray(t_out), y_out))
+    signals_s = time.perf_counter() - start
+    status = _status(int(code), event_flags, t_end, y_out, sig, solver)
+    stats = {k: int(np.asarray(v)) for k, v in stats.items() if np.asarray(v).ndim == 0}
+    timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s)
+    return Result(
+        t=t_out,
+        q=y_out[0],
+        dq=y_out[1],
+        effort=y_out[2],
+        x=np.asarray(sig["x"]),
+        xd=np.asarray(sig["xd"]),
+        u=np.asarray(sig["u"]),
+        coupling=np.asarray(sig["coupling"]),
+        manipulability=np.asarray(sig["manip"]),
+        work=np.asarray(sig["work"]).astype(bool),
+        status=status,
+        t_span=(t0, t1),
+        work_fraction=float(schedule.work_fraction(t0, t1)),
+        solver=dataclasses.asdict(solver),
+        stats=stats,
+        timings=timings,
+        metadata=dict(metadata or {}),
+    )
+
+
+def _status(code, event_flags, t_end, y_out, sig, options: SolverOptions) -> Status:
+    ok = diffrax.RESULTS.successful._value
+    event = diffrax.RESULTS.event_occurred._value
+    max_steps = diffrax.RESULTS.max_steps_reached._value
+    manip = np.asarray(sig["manip"])[-1]
+    dq = np.asarray(y_out[1])[-1]
+    if code == ok:
+        return Status("ok", "completed", t=t_end)
+    if code == event:
+        flags = np.asarray(event_flags).astype(bool)
+        if flags[0]:
+            bad = ~np.isfinite(dq).all(axis=-1) | (np.abs(dq).max(axis=-1) > options.speed_limit)
+            agent = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(dq).max(-1)))
+            return Status(
+                "diverged",
+                f"agent {agent + 1}: joint speed left the finite range or exceeded "
+                f"{options.speed_limit:g} rad/s at t = {t_end:.6g} s",
+                t=t_end,
+                agent=agent + 1,
+            )
+        agent = int(np.argmin(manip))
+        return Status(
+            "singular",
+            f"agent {agent + 1}: |det J| fell to the threshold {options.singular_threshold:g} "
+            f"at t = {t_end:.6g} s (exact inverse); try the damped inverse",
+            t=t_end,
+            agent=agent + 1,
+        )
+    agent = int(np.argmin(manip))
+    if code == max_steps:
+        return Status(
+            "max_steps",
+            f"step budget of {options.max_steps} steps spent at t = {t_end:.6g} s "
+            f"(agent {agent + 1} has the smallest |det J| = {manip[agent]:.3g})",
+            t=t_end,
+            agent=agent + 1,
+        )
+    message = diffrax.RESULTS[code] if hasattr(diffrax.RESULTS, "__getitem__") else str(code)
+    return Status("failed", f"solver stopped at t = {t_end:.6g} s: {message}", t=t_end)
