@@ -229,7 +229,7 @@ def _positive_vector(values, field: str, n: int | None = None, *, allow_zero: bo
     for k, v in enumerate(arr):
         if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
             bound = ">= 0" if allow_zero else "> 0"
-            raise RobotError(f"{field}[{k + 1}] = {v!r}: expected a finite number {bound}")
+            raise RobotError(f"{field}[{k + 1}] = {float(v)!r}: expected a finite number {bound}")
     return arr
 
 

@@ -332,12 +332,12 @@ def _graph(data, n_agents) -> Digraph:
                 _no_unknown(edge, f"graph.edges[{e + 1}]", {"from", "to", "weight"})
         return Digraph.from_edges(edges, n_agents, field="graph.edges")
     matrix = _matrix(g[key], f"graph.{key}", n_agents)
-    try:
+    try:  # the graph layer's messages start with the field given here
         if key == "adjacency":
-            return Digraph.from_adjacency(matrix)
-        return Digraph.from_laplacian(matrix)
+            return Digraph.from_adjacency(matrix, field="graph.adjacency")
+        return Digraph.from_laplacian(matrix, field="graph.laplacian")
     except ArmsyncError as exc:
-        raise ScenarioError(f"graph.{key}: {exc}") from exc
+        raise ScenarioError(str(exc)) from exc
 
 
 def _desired(data, arm) -> Trajectory:
@@ -390,16 +390,16 @@ def _control(data, graph: Digraph) -> ControlSpec:
                 f"control.pin_count = {count!r}: expected an integer in 1..{n}"
             )
         try:
-            mask = np.asarray(graph.pin(count), dtype=bool)
+            mask = np.asarray(graph.pin(count, field="control.pin_count"), dtype=bool)
         except ArmsyncError as exc:
-            raise ScenarioError(f"control.pin_count = {count}: {exc}") from exc
+            raise ScenarioError(str(exc)) from exc
     if "k" not in c:
         raise ScenarioError("control.k: missing; give a gain (scalar or one per agent)")
     kval = c["k"]
     if isinstance(kval, list):
         k = _vector(kval, "control.k", n)
     else:
-        k = np.full(n, _number(c, "k", "control"))
+        k = np.full(n, _number(c, "k", "control", gt=0))  # every pinned agent's gain
     for i in range(n):
         if k[i] < 0 or (mask[i] and k[i] <= 0):
             need = "> 0 (agent is pinned)" if mask[i] else ">= 0"

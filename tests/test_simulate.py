@@ -1,0 +1,233 @@
+"""The closed loop against an independent implementation, invariants and failure handling."""
+
+import copy
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import xarray as xr
+
+from armsync.control.pinning import PinningControl
+from armsync.report.run_outputs import write_run
+from armsync.robots.planar import stack_arms
+from armsync.scenario import build_control, build_network, load_scenario, run_scenario
+from armsync.scenario.run import replace_solver
+from armsync.scenario.schema import scenario_from_dict
+from armsync.schedule import AlwaysOn
+from armsync.simulate import Network, SolverOptions, _Args, closed_loop, simulate
+
+from paper_reference import PaperNetwork, integrate_piecewise
+
+# Engine and reference both integrate to ~1e-11 local error; over a few seconds of this
+# moderately stiff loop (k/M ~ 1e3 1/s) the global difference in x stays near 1e-9 m, so
+# 1e-7 m (the issue's figure) leaves two decades of margin.
+X_AGREEMENT = 1e-7
+# Pointwise right-hand sides: the same formulas in float64, O(1e3) values -> ~1e-12 relative.
+RHS_RTOL = 1e-10
+# Kinetic energy of the uncontrolled arms (conserved exactly; Dopri8 at 1e-12 tolerances).
+ENERGY_RTOL = 1e-7
+
+TIGHT = dict(method="dopri8", rtol=1e-11, atol=1e-12)
+
+
+def paper_dict(**changes):
+    data = copy.deepcopy(load_scenario("paper-fig4").raw)
+    for path, value in changes.items():
+        table, _, key = path.rpartition(".")
+        target = data
+        for part in table.split(".") if table else []:
+            target = target.setdefault(part, {})
+        if value is None:
+            target.pop(key, None)
+        else:
+            target[key] = value
+    return data
+
+
+def reference_for(scenario):
+    robots = []
+    for arm in scenario.arms:
+        l1, l2 = np.asarray(arm.link_lengths)
+        m1, m2 = np.asarray(arm.link_masses)
+        lc1, lc2 = np.asarray(arm.com_distances)
+        robots.append((l1, l2, m1, m2, lc1, lc2))
+    spec = scenario.control
+    traj = scenario.desired
+    return PaperNetwork(
+        robots, scenario.graph.laplacian(), k=spec.k, pinned=spec.pinned, lam=spec.lam,
+        c=spec.c, xd=lambda t: np.asarray(traj.position(jnp.asarray(t))),
+        dxd=lambda t: np.asarray(traj.velocity(jnp.asarray(t))),
+        damping=spec.damping if spec.inverse == "damped" else None,
+    )
+
+
+SLOW_CIRCLE = ["1.5 + 0.2*cos(t)", "0.9 + 0.2*sin(t)"]
+
+
+@pytest.mark.parametrize("inverse", ["exact", "damped"])
+def test_right_hand_side_matches_paper_formulas(inverse):
+    scenario = scenario_from_dict(paper_dict(**{"control.inverse": inverse}))
+    ref = reference_for(scenario)
+    args = _Args(network=build_network(scenario), control=build_control(scenario),
+                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, (6, 2))
+        dq = rng.uniform(-2, 2, (6, 2))
+        t = rng.uniform(0, 10)
+        for work in (0.0, 1.0):
+            dy, _ = closed_loop(jnp.asarray(t), (jnp.asarray(q), jnp.asarray(dq), jnp.zeros(6)),
+                                args, work=jnp.asarray(work))
+            got = np.concatenate([np.ravel(dy[0]), np.ravel(dy[1]), np.ravel(dy[2])])
+            want = ref.rhs(t, np.concatenate([q.ravel(), dq.ravel(), np.zeros(6)]), work)
+            np.testing.assert_allclose(got, want, rtol=RHS_RTOL, atol=RHS_RTOL * np.abs(want).max())
+
+
+def jax_rhs_for(scenario):
+    """The engine's own right-hand side as a NumPy function rhs(t, y, work), for scipy."""
+    import jax
+    from jax.flatten_util import ravel_pytree
+
+    args = _Args(network=build_network(scenario), control=build_control(scenario),
+                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0))
+    n = scenario.n_agents
+    template = (jnp.zeros((n, 2)), jnp.zeros((n, 2)), jnp.zeros(n))
+    _, unravel = ravel_pytree(template)
+
+    @jax.jit
+    def flat(t, y, work):
+        return ravel_pytree(closed_loop(t, unravel(y), args, work=work)[0])[0]
+
+    return lambda t, y, work: np.asarray(flat(t, y, work))
+
+
+def x_of_states(scenario, ys):
+    n = scenario.n_agents
+    return np.stack([[np.asarray(a.position(y[2 * i: 2 * i + 2]))
+                      for i, a in enumerate(scenario.arms)] for y in ys[:, : 2 * n]])
+
+
+def compare_with_scipy(scenario, result, t_eval, rhs):
+    y0 = np.concatenate([scenario.q0.ravel(), scenario.dq0.ravel(), np.zeros(scenario.n_agents)])
+    ys = integrate_piecewise(rhs, y0, scenario.schedule.work_intervals(*scenario.t_span),
+                             t_eval)
+    return x_of_states(scenario, ys)
+
+
+def switching_case(t1):
+    """Paper network, gains and schedule; a slow desired circle keeps every arm regular, so
+    the comparison runs across the switching instants."""
+    data = paper_dict(**{"desired.x": SLOW_CIRCLE, "simulation.t1": t1,
+                         "output.settle_time": None, "output.save_dt": 0.05})
+    return replace_solver(scenario_from_dict(data), **TIGHT)
+
+
+def test_engine_matches_scipy_across_switches():
+    scenario = switching_case(2.5)
+    result = run_scenario(scenario)
+    assert result.status.code == "ok", result.status.message
+    assert scenario.schedule.switch_times(*scenario.t_span).size == 4
+    xs = compare_with_scipy(scenario, result, result.t, jax_rhs_for(scenario))
+    assert np.max(np.abs(result.x - xs)) < X_AGREEMENT
+
+
+def test_engine_matches_scipy_on_paper_fig4_until_it_stops():
+    scenario = replace_solver(load_scenario("paper-fig4"), **TIGHT)
+    result = run_scenario(scenario)
+    assert result.status.code == "singular"
+    keep = result.t <= result.status.t - 1e-3  # the last 1 ms is too ill-conditioned to compare
+    xs = compare_with_scipy(scenario, result, result.t[keep], jax_rhs_for(scenario))
+    assert np.max(np.abs(result.x[keep] - xs)) < X_AGREEMENT
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["switching", "paper-fig4"])
+def test_engine_matches_independent_numpy_implementation(case):
+    """The paper's formulas re-implemented in NumPy (no shared code), DOP853 at 1e-12."""
+    if case == "switching":
+        scenario = switching_case(4.5)
+    else:
+        scenario = replace_solver(load_scenario("paper-fig4"), **TIGHT)
+    result = run_scenario(scenario)
+    keep = result.t <= result.status.t - (0 if result.status.ok else 1e-3)
+    xs = reference_for(scenario).integrate(
+        scenario.q0, scenario.dq0, scenario.schedule.work_intervals(*scenario.t_span),
+        result.t[keep])
+    assert np.max(np.abs(result.x[keep] - xs)) < X_AGREEMENT
+
+
+def test_kinetic_energy_conserved_without_control():
+    scenario = load_scenario("paper-fig4")
+    arms = stack_arms(scenario.arms)
+    network = build_network(scenario)
+    off = PinningControl.build(k=0.0, pinned=np.zeros(6), lam=1.0, c=0.0)
+    dq0 = np.random.default_rng(1).uniform(-2, 2, (6, 2))
+    result = simulate(network, off, AlwaysOn(), scenario.desired, (0.0, 10.0),
+                      q0=scenario.q0, dq0=dq0, save_dt=0.1,
+                      solver=SolverOptions(singular_threshold=None, **TIGHT))
+    assert result.status.ok
+
+    def energy(q, dq):
+        return np.array([0.5 * dq[i] @ np.asarray(a.mass_matrix(q[i])) @ dq[i]
+                         for i, a in enumerate(scenario.arms)])
+
+    e0 = energy(result.q[0], result.dq[0])
+    drift = max(np.max(np.abs(energy(q, dq) - e0) / e0) for q, dq in zip(result.q, result.dq))
+    assert drift < ENERGY_RTOL
+    assert arms.n_dof == 2
+
+
+def test_constant_target_is_reached_by_continuous_law():
+    """With x_d constant and every agent pinned, e = 0, dq = 0 is the equilibrium of law (28)."""
+    data = paper_dict(**{"desired.x": ["1.6", "0.9"], "control.law": "continuous",
+                         "schedule": None, "control.pin_count": None,
+                         "control.pinned": [1, 2, 3, 4, 5, 6]})
+    result = run_scenario(scenario_from_dict(data))
+    assert result.status.ok
+    assert result.error[-1].max() < 1e-6
+    assert result.error[0].max() > 0.25  # it did start away from the target
+
+
+def test_singular_run_stops_with_status_and_keeps_partial_result(tmp_path):
+    scenario = load_scenario("paper-fig4")
+    result = run_scenario(scenario)
+    assert result.status.code == "singular"
+    assert 0 < result.status.t < scenario.t_span[1]
+    assert result.status.agent in range(1, 7)
+    assert result.t[-1] == pytest.approx(result.status.t)
+    agent = result.status.agent - 1
+    # root-found on the interpolant: |det J| is at the threshold when the run stops
+    assert result.manipulability[-1, agent] == pytest.approx(1e-3, rel=1e-4)
+    assert np.all(result.manipulability[:-1] > 1e-3)
+    metrics = write_run(result, tmp_path, settle_time=scenario.settle_time)
+    assert metrics["status"] == "singular"
+    ds = xr.open_dataset(tmp_path / "result.nc")
+    assert ds.attrs["status"] == "singular"
+    assert ds.sizes["time"] == result.t.size
+    assert float(ds.time[-1]) == pytest.approx(result.status.t)
+    ds.close()
+
+
+def test_step_budget_and_divergence_are_statuses_not_exceptions():
+    scenario = replace_solver(load_scenario("paper-fig4"), max_steps=40)
+    result = run_scenario(scenario)
+    assert result.status.code == "max_steps"
+    assert 0 < result.t[-1] < 10
+    assert np.all(np.isfinite(result.x))
+
+    scenario = replace_solver(load_scenario("paper-fig4"), speed_limit=2.0)
+    result = run_scenario(scenario)
+    assert result.status.code == "diverged"
+    assert "2 rad/s" in result.status.message
+    assert np.abs(result.dq[-1]).max() == pytest.approx(2.0, rel=0.05) or np.abs(
+        result.dq[-1]).max() > 2.0
+
+
+def test_saved_work_mask_follows_schedule():
+    scenario = scenario_from_dict(paper_dict(**{"desired.x": SLOW_CIRCLE, "simulation.t1": 4.5, "output.settle_time": None}))
+    result = run_scenario(scenario)
+    np.testing.assert_array_equal(result.work, scenario.schedule.is_work(result.t))
+    # u vanishes in rest time, and the unpinned agent never has u
+    assert np.all(result.u[~result.work] == 0)
+    assert np.all(result.u[:, 5] == 0)
+    assert np.any(result.u[result.work][:, :5] != 0)
