@@ -69,7 +69,8 @@ def test_right_hand_side_matches_paper_formulas(inverse):
     scenario = scenario_from_dict(paper_dict(**{"control.inverse": inverse}))
     ref = reference_for(scenario)
     args = _Args(network=build_network(scenario), control=build_control(scenario),
-                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0))
+                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0),
+                 det_sign=jnp.ones(scenario.n_agents))
     rng = np.random.default_rng(0)
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, (6, 2))
@@ -89,7 +90,8 @@ def jax_rhs_for(scenario):
     from jax.flatten_util import ravel_pytree
 
     args = _Args(network=build_network(scenario), control=build_control(scenario),
-                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0))
+                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0),
+                 det_sign=jnp.ones(scenario.n_agents))
     n = scenario.n_agents
     template = (jnp.zeros((n, 2)), jnp.zeros((n, 2)), jnp.zeros(n))
     _, unravel = ravel_pytree(template)

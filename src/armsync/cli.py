@@ -70,10 +70,6 @@ def _cmd_run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.inverse:
         scenario = scenario.with_inverse(args.inverse)
-        if args.inverse == "damped" and scenario.solver.singular_threshold is not None:
-            from armsync.scenario.run import replace_solver
-
-            scenario = replace_solver(scenario, singular_threshold=None)
     settle = scenario.settle_time if args.settle_time is None else args.settle_time
     t0, t1 = scenario.t_span
     if not t0 <= settle <= t1:

@@ -47,11 +47,13 @@ class SolverOptions:
     """How to integrate.
 
     Attributes:
-        method: one of ``SOLVERS``. Tsit5 is the default: on the paper's cases a prototype
-            found it the fastest at 1e-8 accuracy; Kvaerno5 rejected about half its steps at
-            the switches (see docs/solvers.md once the work-precision study lands).
-        rtol, atol: local error tolerances of the adaptive controller. The defaults keep the
-            task-space error of the paper's runs well below 1e-6 m against a 1e-12 reference.
+        method: one of ``SOLVERS``. Dopri8 is the default: on the paper's six cases (exact
+            and damped inverse) it reached 1e-6 m against a Dopri8 1e-13 reference at the
+            lowest cost of the candidates measured (Tsit5 and Dopri8 at rtol 1e-9..1e-11);
+            see docs/solvers.md.
+        rtol, atol: local error tolerances of the adaptive controller. With the defaults the
+            worst task-space error over those cases was 1.6e-7 m (the sensitive
+            ``paper-fig5`` damped run); looser settings gave up to 1.4e-4 m there.
         dt0: first step (None: chosen by the solver).
         max_steps: step budget; when spent the run stops with status ``max_steps``.
         singular_threshold: stop with status ``singular`` when an agent's |det J| (in m^n;
@@ -59,9 +61,9 @@ class SolverOptions:
         speed_limit: stop with status ``diverged`` when a joint speed exceeds this [rad/s].
     """
 
-    method: str = "tsit5"
-    rtol: float = 1e-9
-    atol: float = 1e-11
+    method: str = "dopri8"
+    rtol: float = 1e-11
+    atol: float = 1e-13
     dt0: float | None = None
     max_steps: int = 2_000_000
     singular_threshold: float | None = 1e-3
@@ -106,15 +108,17 @@ class _Args(eqx.Module):
     desired: eqx.Module
     starts: jnp.ndarray
     ends: jnp.ndarray
+    det_sign: jnp.ndarray  # (N,) sign of det J_i at t0: the watch sees a sign change too
 
 
 def _kinematics(arms, q, dq):
-    """Per-agent x, dx, J, M, C dq, manipulability, vmapped over the stacked arms."""
+    """Per-agent x, dx, J, M, C dq and det J (signed; sqrt(det J J^T) for redundant arms),
+    vmapped over the stacked arms."""
 
     def one(arm, qi, dqi):
         jac = arm.jacobian(qi)
         if jac.shape[0] == jac.shape[1]:
-            manip = jnp.abs(jnp.linalg.det(jac))
+            manip = jnp.linalg.det(jac)
         else:
             manip = jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
         return (
@@ -147,7 +151,7 @@ def closed_loop(t, y, args: _Args, work=None):
     tau_c, u, s = args.control.torques(work, x, dx, jac, xd, dxd, args.network.coupling)
     ddq = jnp.linalg.solve(mass, (tau_c + u - cdq)[..., None])[..., 0]
     dy = (dq, ddq, jnp.sum(u**2, axis=-1))
-    signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, manip=manip, work=work)
+    signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, manip=jnp.abs(manip), work=work)
     return dy, signals
 
 
@@ -161,22 +165,23 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     solver = SOLVERS[options.method]()
     threshold = options.singular_threshold or 0.0
 
-    def singular(t, y, args, **kwargs):
+    def margin(t, y, args, **kwargs):
+        """> 0 while the run may go on. Both parts are continuous in t, so the crossing is
+        located by bisection on the step's interpolant, whichever agent or cause it is."""
         q, dq, _ = y
-        manip = _kinematics(args.network.arms, q, dq)[-1]
-        return jnp.min(manip) - threshold
+        speed = 1.0 - jnp.max(jnp.abs(dq)) / options.speed_limit
+        speed = jnp.where(jnp.all(jnp.isfinite(dq)) & jnp.all(jnp.isfinite(q)), speed, -1.0)
+        if threshold <= 0:
+            return speed
+        # Signed det J: an arm that passes straight through a singular configuration within
+        # one step changes its sign, so the crossing cannot hide between two step ends.
+        det = _kinematics(args.network.arms, q, dq)[-1] * args.det_sign
+        return jnp.minimum(speed, jnp.min(det) / threshold - 1.0)
 
-    def diverged(t, y, args, **kwargs):
-        q, dq, _ = y
-        finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(dq))
-        return jnp.logical_not(finite) | (jnp.max(jnp.abs(dq)) > options.speed_limit)
-
-    conds = [diverged]
-    if threshold > 0:
-        conds.append(singular)
-    # Newton on the dense interpolant: the singular time is found to ~1e-10 s, far inside
-    # the 1e-3 s that comparisons with other implementations need.
-    event = diffrax.Event(conds, root_finder=optx.Newton(rtol=1e-10, atol=1e-10))
+    # Bisection, not Newton: when several agents cross at once the minimum has kinks that
+    # make Newton cycle. It stops when both the bracket and |margin| are below 1e-10, so
+    # the stop time is exact to far better than the 1e-3 s comparisons need.
+    event = diffrax.Event(margin, root_finder=optx.Bisection(rtol=1e-10, atol=1e-10))
     meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
 
     def solve(args: _Args, y0, ts, jump_ts):
@@ -198,9 +203,8 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
             throw=False,
             progress_meter=meter,
         )
-        event_flags = jnp.stack([jnp.asarray(m) for m in sol.event_mask]) if sol.event_mask else None
         (ts_saved, t_final), (ys_saved, y_final) = sol.ts, sol.ys
-        return ts_saved, ys_saved, t_final[0], y_final, sol.result._value, event_flags, sol.stats
+        return ts_saved, ys_saved, t_final[0], y_final, sol.result._value, sol.stats
 
     return jax.jit(solve)
 
@@ -273,11 +277,12 @@ def simulate(
 
     starts, ends = schedule.as_arrays(t0, t1)
     jumps = np.asarray(schedule.switch_times(t0, t1), dtype=float)
-    args = _Args(network=network, control=control, desired=desired, starts=starts, ends=ends)
     y0 = (jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents))
     ts = jnp.asarray(save_times(t0, t1, save_dt))
-
-    manip0 = np.asarray(_kinematics(network.arms, y0[0], y0[1])[-1])
+    det0 = np.asarray(_kinematics(network.arms, y0[0], y0[1])[-1])
+    args = _Args(network=network, control=control, desired=desired, starts=starts, ends=ends,
+                 det_sign=jnp.asarray(np.where(det0 < 0, -1.0, 1.0)))
+    manip0 = np.abs(det0)
     th = solver.singular_threshold
     if th and np.min(manip0) <= th:
         i = int(np.argmin(manip0))
@@ -293,7 +298,7 @@ def simulate(
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     out = compiled(args, y0, ts, jump_ts)
-    ts_saved, ys_saved, t_final, y_final, code, event_flags, stats = jax.block_until_ready(out)
+    ts_saved, ys_saved, t_final, y_final, code, stats = jax.block_until_ready(out)
     run_s = time.perf_counter() - start
 
     # Saved instants the solve did not reach are filled with inf by diffrax; keep the rest,
@@ -312,7 +317,7 @@ def simulate(
     start = time.perf_counter()
     sig = jax.device_get(_compiled_signals()(args, jnp.asarray(t_out), y_out))
     signals_s = time.perf_counter() - start
-    status = _status(int(code), event_flags, t_end, y_out, sig, solver)
+    status = _status(int(code), t_end, y_out, sig, solver, control.inverse)
     stats = {k: int(np.asarray(v)) for k, v in stats.items() if np.asarray(v).ndim == 0}
     timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s)
     return Result(
@@ -336,7 +341,7 @@ def simulate(
     )
 
 
-def _status(code, event_flags, t_end, y_out, sig, options: SolverOptions) -> Status:
+def _status(code, t_end, y_out, sig, options: SolverOptions, inverse: str) -> Status:
     ok = diffrax.RESULTS.successful._value
     event = diffrax.RESULTS.event_occurred._value
     max_steps = diffrax.RESULTS.max_steps_reached._value
@@ -345,13 +350,15 @@ def _status(code, event_flags, t_end, y_out, sig, options: SolverOptions) -> Sta
     if code == ok:
         return Status("ok", "completed", t=t_end)
     if code == event:
-        flags = np.asarray(event_flags).astype(bool)
-        if flags[0]:
-            bad = ~np.isfinite(dq).all(axis=-1) | (np.abs(dq).max(axis=-1) > options.speed_limit)
-            agent = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(dq).max(-1)))
+        speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
+        speed_margin = 1.0 - speed / options.speed_limit
+        th = options.singular_threshold
+        manip_margin = manip / th - 1.0 if th else np.full_like(manip, np.inf)
+        if np.min(speed_margin) <= np.min(manip_margin):
+            agent = int(np.argmin(speed_margin))
             return Status(
                 "diverged",
-                f"agent {agent + 1}: joint speed left the finite range or exceeded "
+                f"agent {agent + 1}: joint speed left the finite range or reached "
                 f"{options.speed_limit:g} rad/s at t = {t_end:.6g} s",
                 t=t_end,
                 agent=agent + 1,
@@ -359,8 +366,8 @@ def _status(code, event_flags, t_end, y_out, sig, options: SolverOptions) -> Sta
         agent = int(np.argmin(manip))
         return Status(
             "singular",
-            f"agent {agent + 1}: |det J| fell to the threshold {options.singular_threshold:g} "
-            f"at t = {t_end:.6g} s (exact inverse); try the damped inverse",
+            f"agent {agent + 1}: |det J| fell to the threshold {th:g} at t = {t_end:.6g} s "
+            + ("(exact inverse); try the damped inverse" if inverse == "exact" else f"({inverse} inverse)"),
             t=t_end,
             agent=agent + 1,
         )
@@ -373,5 +380,12 @@ def _status(code, event_flags, t_end, y_out, sig, options: SolverOptions) -> Sta
             t=t_end,
             agent=agent + 1,
         )
-    message = diffrax.RESULTS[code] if hasattr(diffrax.RESULTS, "__getitem__") else str(code)
-    return Status("failed", f"solver stopped at t = {t_end:.6g} s: {message}", t=t_end)
+    messages = diffrax.RESULTS._index_to_message
+    message = messages[code].split("\n")[0] if 0 <= code < len(messages) else f"code {code}"
+    return Status(
+        "failed",
+        f"solver stopped at t = {t_end:.6g} s: {message} (agent {agent + 1} has the smallest "
+        f"|det J| = {manip[agent]:.3g})",
+        t=t_end,
+        agent=agent + 1,
+    )

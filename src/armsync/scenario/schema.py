@@ -84,12 +84,21 @@ class Scenario:
         return len(self.arms)
 
     def with_inverse(self, inverse: str, damping: float | None = None) -> Scenario:
-        """The same scenario with another Jacobian inverse (e.g. the damped fallback)."""
+        """The same scenario with another Jacobian inverse (e.g. the damped fallback).
+
+        The singular watch follows the inverse's default (on for exact, off for damped)
+        unless the scenario file set ``solver.singular_threshold`` itself.
+        """
         if inverse not in INVERSES:
             raise ScenarioError(f"control.inverse = {inverse!r}: expected one of {INVERSES}")
         damping = self.control.damping if damping is None else float(damping)
+        solver = self.solver
+        if "singular_threshold" not in self.raw.get("solver", {}):
+            solver = dataclasses.replace(solver, singular_threshold=_default_threshold(inverse))
         return dataclasses.replace(
-            self, control=dataclasses.replace(self.control, inverse=inverse, damping=damping)
+            self,
+            control=dataclasses.replace(self.control, inverse=inverse, damping=damping),
+            solver=solver,
         )
 
 
@@ -430,7 +439,7 @@ def _schedule(data, law: str) -> Schedule:
 
 def _solver(data, inverse: str) -> SolverOptions:
     s = _table(data, "solver", "solver", _SOLVER_KEYS, required=False)
-    method = s.get("method", "tsit5")
+    method = s.get("method", SolverOptions().method)
     if method not in SOLVERS:
         raise ScenarioError(f"solver.method = {method!r}: expected one of {', '.join(SOLVERS)}")
     defaults = SolverOptions()
@@ -447,10 +456,14 @@ def _solver(data, inverse: str) -> SolverOptions:
     kwargs["speed_limit"] = _number(s, "speed_limit", "solver", default=defaults.speed_limit, gt=0)
     # The singular watch guards the exact inverse; the damped inverse is bounded through
     # singular configurations, so it is off there unless the file asks for it.
-    default_th = defaults.singular_threshold if inverse == "exact" else 0.0
-    th = _number(s, "singular_threshold", "solver", default=default_th, ge=0)
+    th = _number(s, "singular_threshold", "solver", default=_default_threshold(inverse) or 0.0,
+                 ge=0)
     kwargs["singular_threshold"] = th if th > 0 else None
     return SolverOptions(**kwargs)
+
+
+def _default_threshold(inverse: str) -> float | None:
+    return SolverOptions().singular_threshold if inverse == "exact" else None
 
 
 def _check_initial_jacobians(arms, q0, solver: SolverOptions, inverse: str):
