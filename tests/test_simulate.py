@@ -233,3 +233,18 @@ def test_saved_work_mask_follows_schedule():
     assert np.all(result.u[~result.work] == 0)
     assert np.all(result.u[:, 5] == 0)
     assert np.any(result.u[result.work][:, :5] != 0)
+
+
+def test_desired_trajectory_from_a_python_callable():
+    """The API takes any JAX-traceable callable for x_d; it must match the same expression."""
+    from armsync.desired import Trajectory
+
+    scenario = switching_case(1.0)
+    by_expr = run_scenario(scenario)
+    fn = Trajectory.from_callable(
+        lambda t: jnp.stack([1.5 + 0.2 * jnp.cos(t), 0.9 + 0.2 * jnp.sin(t)]), 2)
+    by_fn = simulate(build_network(scenario), build_control(scenario), scenario.schedule, fn,
+                     scenario.t_span, q0=scenario.q0, dq0=scenario.dq0,
+                     solver=scenario.solver, save_dt=scenario.save_dt)
+    assert by_fn.status.ok
+    np.testing.assert_allclose(by_fn.x, by_expr.x, rtol=0, atol=1e-12)

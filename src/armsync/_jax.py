@@ -5,7 +5,15 @@ Imported for its side effects before any array is created.
 
 import os
 
-import jax
+# Equinox's runtime checks (inside diffrax: saveat.ts ordering, event root finding) are host
+# callbacks by default, and JAX refuses to put an executable with host callbacks in the
+# persistent cache, so every process would recompile the solve. armsync validates those
+# inputs before compiling and reports solver failures through statuses (throw=False), so it
+# asks equinox for its NaN mode instead. Effective only if equinox is not imported yet; set
+# EQX_ON_ERROR yourself to override.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

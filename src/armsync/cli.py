@@ -44,7 +44,9 @@ def _parser():
     run.add_argument("--csv", action="store_true", help="also write result.csv (long format)")
     run.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
     run.add_argument("--settle-time", type=float, help="override output.settle_time (T0) [s]")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--progress", action="store_true",
+                     help="show a progress bar (default: only for long runs)")
+    run.add_argument("--quiet", action="store_true", help="never show a progress bar")
     run.set_defaults(func=_cmd_run)
 
     show = sub.add_parser("show", help="print the parsed scenario, graph and schedule facts")
@@ -55,7 +57,8 @@ def _parser():
     rep = sub.add_parser("reproduce", help="reproduce a paper from the built-in scenarios")
     rep.add_argument("paper", choices=("paper",), help="the seed paper (Section 5)")
     rep.add_argument("--out", required=True, help="output folder")
-    rep.add_argument("--quiet", action="store_true", help="no progress bars")
+    rep.add_argument("--progress", action="store_true", help="show progress bars")
+    rep.add_argument("--quiet", action="store_true", help="no progress bars (the default)")
     rep.set_defaults(func=_cmd_reproduce)
 
     lst = sub.add_parser("list", help="list the built-in scenarios")
@@ -76,7 +79,7 @@ def _cmd_run(args) -> int:
         raise ArmsyncError(f"--settle-time {settle:g}: expected a time in [{t0:g}, {t1:g}]")
     print(f"armsync run: {scenario.name} ({scenario.n_agents} agents, {scenario.control.law} "
           f"law, {scenario.control.inverse} inverse, t in [{t0:g}, {t1:g}] s)")
-    result = run_scenario(scenario, progress=not args.quiet)
+    result = run_scenario(scenario, progress=_want_progress(args, scenario))
     metrics = write_run(result, args.out, settle_time=settle, csv=args.csv or scenario.csv)
     t = result.timings
     print(f"status: {result.status.code} ({result.status.message})")
@@ -90,6 +93,19 @@ def _cmd_run(args) -> int:
           f"x_d transmitted {metrics['transmission_fraction']:.1%} of the time")
     print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
     return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
+
+
+# Agent-seconds of simulated time above which `run` shows a progress bar by default. The
+# bar costs a recompilation (diffrax's meter is a host callback, which JAX's persistent
+# cache cannot store), about 3 s here, so short runs go without it; the paper's runs are 60.
+LONG_RUN_AGENT_SECONDS = 500.0
+
+
+def _want_progress(args, scenario) -> bool:
+    if args.quiet:
+        return False
+    t0, t1 = scenario.t_span
+    return args.progress or scenario.n_agents * (t1 - t0) >= LONG_RUN_AGENT_SECONDS
 
 
 def _cmd_show(args) -> int:
@@ -148,7 +164,7 @@ def _cmd_show(args) -> int:
 def _cmd_reproduce(args) -> int:
     from armsync.report.reproduce import reproduce_paper
 
-    report = reproduce_paper(args.out, progress=not args.quiet)
+    report = reproduce_paper(args.out, progress=args.progress)
     print(f"\nwrote {args.out}/reproduce.md, reproduce.json and {len(report['figures'])} figures")
     return EXIT_OK
 

@@ -59,7 +59,8 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
 
     def worst(key):
         vals = [a[key] for a in per_agent if a[key] is not None]
-        return max(vals) if vals else None
+        # np.max, not max(): a NaN (a diverged agent) must win whatever the agent order.
+        return float(np.max(vals)) if vals else None
 
     overall = dict(
         max_error_after_t0=worst("max_error_after_t0"),

@@ -86,11 +86,23 @@ def reproduce_paper(out_dir, *, progress: bool = False,
     claims = paper_claims(runs)
     report = dict(claims=claims, runs=runs, figures=figures)
     write_text_atomic(out / "reproduce.json", json.dumps(json_safe(report), indent=2) + "\n")
-    table = format_claims(claims) + "\n\n" + format_timings(runs)
+    table = HEADER + "\n\n" + format_claims(claims) + "\n\n" + format_timings(runs)
     write_text_atomic(out / "reproduce.md", table + "\n")
     log("")
     log(table)
     return report
+
+
+HEADER = """# Reproduction of the seed paper, Section 5
+
+Built-ins paper-fig4, paper-fig5 (law (9), schedule [0, 0.6] U [1.15, 1.8] every 2.2 s) and
+paper-continuous (law (28)), 10 s, errors "after the transient" measured for t >= 5 s on the
+saved grid (5 ms). The paper gives no initial conditions; armsync's are documented in
+docs/scenarios.md (end-effectors 0.3 m from x_d(0), at rest, elbow branch). Each built-in
+runs first as written (exact J^{-1}); one that stops at a singular Jacobian runs again with
+the damped inverse (mu = 0.05 m) and both are reported. Timings: compile and run of the
+solve measured apart; "compile 0.00" means the compiled solve of an earlier run of the same
+shape was reused."""
 
 
 def _run_logged(scenario, progress, log) -> Result:
@@ -104,6 +116,7 @@ def _run_logged(scenario, progress, log) -> Result:
 def _save(result: Result, scenario, folder: Path, variant: str) -> dict:
     metrics = write_run(result, folder, settle_time=scenario.settle_time, csv=True, stem=variant)
     metrics["label"] = result.metadata["label"]
+    metrics["pinned"] = result.metadata["pinned"]
     return metrics
 
 
@@ -170,18 +183,23 @@ def paper_claims(runs: dict) -> list[dict]:
          "tracks (compared here with 0.03)"),
     ):
         for variant, metrics in runs[name].items():
-            err = metrics["overall"]["max_error_after_t0"]
-            status = metrics["status"]
-            if status != "ok":
+            if metrics["status"] != "ok":
                 add(f"{claim} [{variant} inverse]", printed,
-                    f"run stopped: {metrics['status_message']}", False if variant == "damped"
-                    else None, "the exact inverse cannot continue past a singular J")
+                    f"run stops: {metrics['status_message']}", False,
+                    "law (9)/(28) as written cannot continue past a singular J")
                 continue
+            o = metrics["overall"]
+            agents = metrics["agents"]
+            worst = max(agents, key=lambda a: a["max_error_after_t0"])
+            pinned = [a for a in agents if a["agent"] in metrics["pinned"]]
+            pinned_work = max(a["max_error_after_t0_work"] for a in pinned)
             add(f"{claim} [{variant} inverse]", printed,
-                f"max error for t >= {metrics['settle_time']:g} s: {err:.3g} m",
-                bool(err <= PAPER_FIG4_BOUND),
-                f"work {metrics['overall']['max_error_after_t0_work']:.3g} m, "
-                f"rest {_fmt(metrics['overall']['max_error_after_t0_rest'])} m")
+                f"max error for t >= {metrics['settle_time']:g} s: {o['max_error_after_t0']:.3g} m "
+                f"(agent {worst['agent']})",
+                bool(o["max_error_after_t0"] <= PAPER_FIG4_BOUND),
+                f"work time {_fmt(o['max_error_after_t0_work'])} m, rest time "
+                f"{_fmt(o['max_error_after_t0_rest'])} m; pinned agents in work time "
+                f"{pinned_work:.3g} m")
     f4 = runs["paper-fig4"]["exact"]["transmission_fraction"]
     fc = runs["paper-continuous"]["exact"]["transmission_fraction"]
     add("intermittent control transmits x_d less often than law (28)",
@@ -194,8 +212,8 @@ def _fmt(v):
 
 
 def format_claims(claims: list[dict]) -> str:
-    rows = [("claim", "paper", "measured", "verdict")] + [
-        (c["claim"], c["paper"], c["measured"], c["verdict"]) for c in claims
+    rows = [("claim", "paper", "measured", "verdict", "note")] + [
+        (c["claim"], c["paper"], c["measured"], c["verdict"], c["note"]) for c in claims
     ]
     return _markdown(rows)
 
@@ -211,6 +229,7 @@ def format_timings(runs: dict) -> str:
 
 
 def _markdown(rows) -> str:
+    rows = [[str(v).replace("|", "\\|") for v in r] for r in rows]
     widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
     line = lambda r: "| " + " | ".join(str(v).ljust(w) for v, w in zip(r, widths)) + " |"  # noqa: E731
     sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"

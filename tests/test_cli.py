@@ -1,0 +1,244 @@
+"""The command line, in-process through ``armsync.cli.main`` and once as a subprocess."""
+
+import ast
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+import tomllib
+from contextlib import redirect_stderr, redirect_stdout
+from importlib import resources
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from armsync.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_STOPPED, main
+
+# metrics.json and result.nc hold the same float64 numbers; only summation order differs.
+CROSS_FILE_RTOL = 1e-12
+# paper-fig4 with the exact inverse stops where agent 6's |det J| reaches 1e-3 (located by
+# bisection to 1e-10 s); 2 ms only allows for solver versions.
+SINGULAR_T = 0.723
+SINGULAR_T_ATOL = 2e-3
+
+BUILTINS = ["paper-continuous", "paper-fig4", "paper-fig5"]
+
+
+def call(*argv):
+    """main(argv) with stdout and stderr captured: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        code = main([str(a) for a in argv])
+    return code, out.getvalue(), err.getvalue()
+
+
+def fig4_toml(*edits):
+    """The built-in paper-fig4 file with textual edits (old, new), each applied exactly once."""
+    text = resources.files("armsync.scenario.builtin").joinpath("paper-fig4.toml").read_text()
+    for old, new in edits:
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    return text
+
+
+SHORT = (
+    ('name = "paper-fig4"', 'name = "short-fig4"'),
+    ('x = ["2*sin(3*t + 1)", "cos(2*t + 6)"]', 'x = ["1.5 + 0.2*cos(t)", "0.9 + 0.2*sin(t)"]'),
+    ("t1 = 10.0", "t1 = 2.5"),
+    ("save_dt = 0.005", "save_dt = 0.05"),
+    ("settle_time = 5.0", "settle_time = 1.25"),
+)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("scenarios")
+    short = folder / "short.toml"
+    short.write_text(fig4_toml(*SHORT))
+    bad = folder / "bad.toml"
+    bad.write_text(fig4_toml(*SHORT, ("\nlambda = 37\n", "\nlambda = -1\n")))
+    parsed = tomllib.loads(short.read_text())
+    assert parsed["simulation"]["t1"] == 2.5 and parsed["output"]["save_dt"] == 0.05
+    assert tomllib.loads(bad.read_text())["control"]["lambda"] == -1
+    return dict(short=short, bad=bad, folder=folder)
+
+
+def read_metrics(out):
+    return json.loads((out / "metrics.json").read_text())
+
+
+# --- run ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def csv_run(files, tmp_path_factory):
+    out = tmp_path_factory.mktemp("csv-run") / "out"
+    code, stdout, _ = call("run", files["short"], "--out", out, "--csv", "--quiet")
+    return code, stdout, out
+
+
+def test_run_writes_netcdf_csv_and_metrics(csv_run):
+    code, stdout, out = csv_run
+    assert code == EXIT_OK, stdout
+    assert sorted(os.listdir(out)) == ["metrics.json", "result.csv", "result.nc"]
+    m = read_metrics(out)
+    assert m["status"] == "ok"
+    assert m["scenario"] == "short-fig4" and m["inverse"] == "exact"
+    assert m["settle_time"] == 1.25  # output.settle_time of the file
+    assert [a["agent"] for a in m["agents"]] == [1, 2, 3, 4, 5, 6]
+    assert {"max_error_after_t0", "final_error", "control_effort",
+            "min_manipulability_agent"} <= set(m["overall"])
+    assert set(m["files"]) == {"netcdf", "csv"}
+    assert m["timings"]["compile_s"] > 0 and m["timings"]["run_s"] > 0
+
+
+def test_run_outputs_agree_with_each_other(csv_run):
+    _, _, out = csv_run
+    m = read_metrics(out)
+    with xr.open_dataset(out / "result.nc") as ds:
+        assert ds.attrs["status"] == "ok"
+        effort = ds["effort"].values[-1]
+        error = ds["error"].values
+        t = ds["time"].values
+    assert m["overall"]["control_effort"] == pytest.approx(effort.sum(), rel=CROSS_FILE_RTOL)
+    assert m["overall"]["max_error_after_t0"] == pytest.approx(
+        error[t >= 1.25].max(), rel=CROSS_FILE_RTOL)
+    lines = (out / "result.csv").read_text().splitlines()
+    assert lines[0] == "t,agent,x_1,x_2,xd_1,xd_2,error"
+    assert len(lines) == 1 + t.size * 6
+
+
+def test_run_prints_status_and_compile_apart_from_run(csv_run):
+    _, stdout, _ = csv_run
+    assert "status: ok (completed)" in stdout
+    m = re.search(r"compile (\d+\.\d+) s, run (\d+\.\d+) s", stdout)
+    assert m and float(m.group(1)) > 0 and float(m.group(2)) > 0
+    assert "max ||x_i - x_d|| for t >= 1.25 s:" in stdout
+
+
+def test_run_damped_inverse_and_settle_time_override(files, tmp_path):
+    out = tmp_path / "damped"
+    code, stdout, _ = call("run", files["short"], "--out", out, "--inverse", "damped",
+                           "--settle-time", "2", "--quiet")
+    assert code == EXIT_OK, stdout
+    assert "damped inverse" in stdout
+    m = read_metrics(out)
+    assert (m["status"], m["inverse"], m["settle_time"]) == ("ok", "damped", 2.0)
+    assert sorted(os.listdir(out)) == ["metrics.json", "result.nc"]  # no --csv
+    with xr.open_dataset(out / "result.nc") as ds:
+        assert json.loads(ds.attrs["metadata"])["inverse"] == "damped"
+
+
+def test_run_that_stops_singular_exits_1_and_keeps_its_outputs(tmp_path):
+    out = tmp_path / "fig4"
+    code, stdout, _ = call("run", "paper-fig4", "--out", out, "--quiet")
+    assert code == EXIT_RUN_STOPPED, stdout
+    assert sorted(os.listdir(out)) == ["metrics.json", "result.nc"]
+    m = read_metrics(out)
+    assert m["status"] == "singular" and m["status_agent"] == 6
+    assert m["status_t"] == pytest.approx(SINGULAR_T, abs=SINGULAR_T_ATOL)
+    assert m["overall"]["max_error_after_t0"] is None  # stopped before T0 = 5 s
+    assert "n/a (stopped before T0)" in stdout
+    with xr.open_dataset(out / "result.nc") as ds:
+        assert ds.attrs["status"] == "singular"
+        assert float(ds["time"][-1]) == pytest.approx(m["status_t"])
+
+
+# --- show, list ---------------------------------------------------------------------------
+def _value(stdout, key):
+    """The Python literal printed after '  key: ' in `show`'s text."""
+    (line,) = [ln for ln in stdout.splitlines() if ln.strip().startswith(f"{key}:")]
+    return ast.literal_eval(line.split(":", 1)[1].strip())
+
+
+def test_show_prints_graph_and_schedule_facts():
+    code, stdout, _ = call("show", "paper-fig4")
+    assert code == EXIT_OK
+    # Figure 2: out-degree minus in-degree; agents 1 and 2 receive from nobody, so there is
+    # no spanning tree, and Remark 4.1 pins in the order of the degree difference.
+    assert _value(stdout, "degree_difference") == [2, 1, 0, 0, -1, -2]
+    assert _value(stdout, "has_spanning_tree") is False
+    assert _value(stdout, "pinning_order") == [1, 2, 3, 4, 5, 6]
+    assert _value(stdout, "omega1") == 0.6
+    assert _value(stdout, "omega2") == 1.15
+    assert "6: arm_b (2 joints)" in stdout and "not pinned" in stdout
+    assert "control: law intermittent, lambda = 37, c = 8, inverse exact" in stdout
+
+
+def test_show_json_parses():
+    code, stdout, _ = call("show", "paper-fig4", "--json")
+    assert code == EXIT_OK
+    info = json.loads(stdout)
+    assert info["name"] == "paper-fig4"
+    assert info["graph"]["degree_difference"] == [2, 1, 0, 0, -1, -2]
+    assert info["graph"]["pinning_order"] == [1, 2, 3, 4, 5, 6]
+    assert (info["schedule"]["omega1"], info["schedule"]["omega2"]) == (0.6, 1.15)
+    assert [a["pinned"] for a in info["agents"]] == [True] * 5 + [False]
+    assert info["control"]["lam"] == 37 and info["simulation"]["t1"] == 10
+
+
+def test_list_prints_the_three_builtins():
+    code, stdout, _ = call("list")
+    assert code == EXIT_OK
+    names = [line.split(":", 1)[0] for line in stdout.splitlines()]
+    assert names == BUILTINS
+
+
+# --- bad input ----------------------------------------------------------------------------
+def _one_error_line(stderr):
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith("armsync: error: ")
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", ["run", "show"])
+def test_bad_scenario_exits_2_with_one_line(files, tmp_path, command):
+    extra = ["--out", tmp_path / "out"] if command == "run" else []
+    code, stdout, stderr = call(command, files["bad"], *extra)
+    assert code == EXIT_BAD_INPUT
+    line = _one_error_line(stderr)
+    assert line.startswith("armsync: error: control.lambda = -1")
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_scenario_as_a_subprocess(files, tmp_path):
+    # The console entry: the exit code reaches the shell and no traceback is printed.
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    proc = subprocess.run(
+        [sys.executable, "-m", "armsync.cli", "run", str(files["bad"]), "--out",
+         str(tmp_path / "out")],
+        capture_output=True, text=True, env=env, timeout=120,
+    )
+    assert proc.returncode == EXIT_BAD_INPUT, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert _one_error_line(proc.stderr).startswith("armsync: error: control.lambda = -1")
+    assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("source, message", [
+    ("missing.toml", "does not exist"),
+    ("no-such-scenario", "neither a file nor a built-in"),
+])
+def test_missing_scenario_exits_2(tmp_path, source, message):
+    code, _, stderr = call("run", tmp_path / source, "--out", tmp_path / "out", "--quiet")
+    assert code == EXIT_BAD_INPUT
+    assert message in _one_error_line(stderr)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("settle", ["3", "-0.5", "nan"])
+def test_settle_time_outside_the_horizon_exits_2(files, tmp_path, settle):
+    code, stdout, stderr = call("run", files["short"], "--out", tmp_path / "out",
+                                "--settle-time", settle, "--quiet")
+    assert code == EXIT_BAD_INPUT
+    line = _one_error_line(stderr)
+    assert line.startswith("armsync: error: --settle-time") and "[0, 2.5]" in line
+    assert stdout == "" and not (tmp_path / "out").exists()  # rejected before simulating
+
+
+def test_unknown_option_value_is_an_argparse_error(files, tmp_path):
+    with pytest.raises(SystemExit) as exc, redirect_stderr(io.StringIO()):
+        main(["run", str(files["short"]), "--out", str(tmp_path), "--inverse", "bogus"])
+    assert exc.value.code == EXIT_BAD_INPUT

@@ -1,0 +1,240 @@
+"""Result files (NetCDF, CSV), atomic writes, the effort integral and provenance, from one
+short real run."""
+
+import copy
+import csv
+import json
+import os
+from importlib import metadata
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import armsync.result as result_module
+from armsync.scenario import load_scenario, run_scenario, scenario_from_dict
+
+# The effort state is integrated at rtol 1e-11; between consecutive saved instants it may
+# step back by round-off of that size relative to its value, never by more.
+EFFORT_ROUNDOFF_RTOL = 1e-9
+# Trapezoid of |u|^2 on the 0.05 s grid against the integrated effort, over stretches of a
+# work interval where u is smooth (0.25 s or more after the work start, when the start
+# transient has decayed): measured agreement 0.2 %; 1 % is loose, yet a quadrature that
+# missed a factor (dt, 2, the sum over joints) or an effort that integrated u instead of
+# |u|^2 would fail it by far.
+QUADRATURE_RTOL = 0.01
+# The CSV holds repr() of float64 values: exact round trip.
+CSV_RTOL = 0.0
+# ||x - x_d|| recomputed with hypot in the test: a few ulps from numpy's norm.
+NORM_RTOL = 1e-14
+
+SAVE_DT = 0.05
+T1 = 2.5
+
+
+def short_scenario_dict():
+    """paper-fig4 over 2.5 s, slowly moving x_d, saved every 0.05 s (one compile, ~5 s)."""
+    data = copy.deepcopy(load_scenario("paper-fig4").raw)
+    data["name"] = "short-fig4"
+    data["desired"]["x"] = ["1.5 + 0.2*cos(t)", "0.9 + 0.2*sin(t)"]
+    data["simulation"]["t1"] = T1
+    data["output"] = {"save_dt": SAVE_DT, "settle_time": 1.25}
+    return data
+
+
+@pytest.fixture(scope="module")
+def result():
+    r = run_scenario(scenario_from_dict(short_scenario_dict()))
+    assert r.status.ok, r.status
+    return r
+
+
+@pytest.fixture(scope="module")
+def netcdf(result, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("nc")
+    path = result.save_netcdf(folder / "result.nc")
+    with xr.open_dataset(path) as ds:
+        yield path, ds.load()
+
+
+@pytest.fixture(scope="module")
+def csv_rows(result, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("csv")
+    path = result.save_csv(folder / "result.csv")
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return path, rows
+
+
+# --- NetCDF -------------------------------------------------------------------------------
+def test_netcdf_variables_and_dimensions(result, netcdf):
+    _, ds = netcdf
+    n_t, n_agents, n_dof = result.q.shape
+    dims = {
+        "q": ("time", "agent", "joint"), "dq": ("time", "agent", "joint"),
+        "x": ("time", "agent", "task"), "xd": ("time", "task"),
+        "error": ("time", "agent"), "u": ("time", "agent", "joint"),
+        "coupling": ("time", "agent", "joint"), "effort": ("time", "agent"),
+        "manipulability": ("time", "agent"), "work": ("time",),
+    }
+    assert set(ds.data_vars) == set(dims)
+    for name, d in dims.items():
+        assert ds[name].dims == d, name
+    assert dict(ds.sizes) == dict(time=n_t, agent=n_agents, joint=n_dof, task=2)
+    np.testing.assert_array_equal(ds["agent"].values, np.arange(1, n_agents + 1))
+    np.testing.assert_array_equal(ds["joint"].values, [1, 2])
+    np.testing.assert_array_equal(ds["task"].values, [1, 2])
+    np.testing.assert_array_equal(ds["time"].values, result.t)
+
+
+def test_netcdf_values_equal_the_result(result, netcdf):
+    _, ds = netcdf
+    for name in ("q", "dq", "x", "xd", "u", "coupling", "effort", "manipulability"):
+        np.testing.assert_array_equal(ds[name].values, getattr(result, name), err_msg=name)
+    np.testing.assert_array_equal(ds["error"].values, result.error)
+    np.testing.assert_array_equal(ds["work"].values.astype(bool), result.work)
+    assert result.work.any() and not result.work.all()  # both modes are in the file
+
+
+def test_netcdf_attributes_are_json(result, netcdf):
+    _, ds = netcdf
+    assert ds.attrs["status"] == "ok"
+    assert ds.attrs["status_t"] == pytest.approx(T1)
+    assert json.loads(ds.attrs["solver"]) == result.solver
+    assert json.loads(ds.attrs["stats"]) == result.stats
+    assert json.loads(ds.attrs["timings"]) == pytest.approx(result.timings)
+    meta = json.loads(ds.attrs["metadata"])
+    assert meta["scenario"] == "short-fig4"
+    assert meta["versions"] == result.metadata["versions"]
+    assert ds.attrs["work_fraction"] == result.work_fraction
+
+
+# --- CSV ----------------------------------------------------------------------------------
+def test_csv_header_and_one_row_per_time_and_agent(result, csv_rows):
+    _, rows = csv_rows
+    assert rows[0] == ["t", "agent", "x_1", "x_2", "xd_1", "xd_2", "error"]
+    body = rows[1:]
+    assert len(body) == result.t.size * result.n_agents
+    agents = [int(r[1]) for r in body]
+    assert agents == list(range(1, result.n_agents + 1)) * result.t.size
+
+
+def test_csv_values_equal_the_arrays(result, csv_rows):
+    _, rows = csv_rows
+    data = np.array([[float(v) for v in r] for r in rows[1:]])
+    n_t, n_agents = result.t.size, result.n_agents
+    data = data.reshape(n_t, n_agents, 7)
+    np.testing.assert_allclose(data[:, 0, 0], result.t, rtol=CSV_RTOL)
+    np.testing.assert_allclose(data[..., 0], np.repeat(result.t[:, None], n_agents, 1),
+                               rtol=CSV_RTOL)
+    np.testing.assert_allclose(data[..., 2:4], result.x, rtol=CSV_RTOL)
+    np.testing.assert_allclose(data[..., 4:6], np.broadcast_to(result.xd[:, None], result.x.shape),
+                               rtol=CSV_RTOL)
+    x, xd, err = data[..., 2:4], data[..., 4:6], data[..., 6]
+    np.testing.assert_allclose(err, np.hypot(*np.moveaxis(x - xd, -1, 0)), rtol=NORM_RTOL)
+    assert err.max() > 0.1  # the start is 0.3 m away: the check is not on zeros
+
+
+# --- atomic writes ------------------------------------------------------------------------
+def _listing(folder):
+    return sorted(os.listdir(folder))
+
+
+def test_writes_leave_no_temporary_files_and_usual_permissions(result, tmp_path):
+    result.save_netcdf(tmp_path / "result.nc")
+    result.save_csv(tmp_path / "result.csv")
+    result_module.write_text_atomic(tmp_path / "note.txt", "hello\n")
+    assert _listing(tmp_path) == ["note.txt", "result.csv", "result.nc"]
+    umask = os.umask(0)
+    os.umask(umask)
+    for name in _listing(tmp_path):  # not mkstemp's 0600
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_failing_csv_writer_leaves_the_existing_file(result, tmp_path, monkeypatch):
+    path = result.save_csv(tmp_path / "result.csv")
+    before = path.read_bytes()
+    real_writer = csv.writer
+
+    class Breaks:
+        def __init__(self, fh):
+            self.inner, self.rows = real_writer(fh), 0
+
+        def writerow(self, row):
+            self.rows += 1
+            if self.rows > 20:
+                raise OSError("disk full")
+            self.inner.writerow(row)
+
+    monkeypatch.setattr(result_module.csv, "writer", Breaks)
+    with pytest.raises(OSError, match="disk full"):
+        result.save_csv(path)
+    assert path.read_bytes() == before
+    assert _listing(tmp_path) == ["result.csv"]
+
+
+def test_failing_netcdf_writer_leaves_the_existing_file(result, tmp_path, monkeypatch):
+    path = result.save_netcdf(tmp_path / "result.nc")
+    before = path.read_bytes()
+
+    def breaks(self, target, *args, **kwargs):
+        with open(target, "wb") as fh:
+            fh.write(b"\x89HDF partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", breaks)
+    with pytest.raises(OSError, match="disk full"):
+        result.save_netcdf(path)
+    assert path.read_bytes() == before
+    assert _listing(tmp_path) == ["result.nc"]
+
+
+# --- effort, timings, provenance ----------------------------------------------------------
+def test_effort_is_non_decreasing(result):
+    steps = np.diff(result.effort, axis=0)
+    assert np.all(steps >= -EFFORT_ROUNDOFF_RTOL * result.effort[1:])
+    assert np.all(result.effort[0] == 0.0)
+    pinned = np.asarray(result.metadata["k"]) > 0
+    assert np.all(result.effort[-1, pinned] > 0) and np.all(result.effort[-1, ~pinned] == 0)
+
+
+@pytest.mark.parametrize("window", [(0.4, 0.55), (1.45, 1.75)])
+def test_effort_matches_trapezoid_of_u_squared_inside_work_intervals(result, window):
+    # Over the whole run a trapezoid on the saved 0.05 s grid is useless: u jumps from 0 at
+    # each work start and |u|^2 (~1e7 at t = 0 with k = 335) decays within a few ms, far
+    # below the grid spacing, so the quadrature overestimates the integral many times over.
+    # Inside a work interval, once that transient has gone, u is smooth and the two agree.
+    t = result.t
+    sel = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+    assert result.work[sel].all() and sel.sum() >= 4
+    u2 = np.sum(result.u[sel] ** 2, axis=-1)
+    pinned = np.asarray(result.metadata["k"]) > 0
+    quad = np.trapezoid(u2, t[sel], axis=0)
+    gained = result.effort[sel][-1] - result.effort[sel][0]
+    np.testing.assert_allclose(gained[pinned], quad[pinned], rtol=QUADRATURE_RTOL)
+
+
+def test_effort_is_flat_in_rest_time(result):
+    # u = 0 in rest time: the effort does not grow over [0.65, 1.1] (rest is (0.6, 1.15)).
+    sel = (result.t > 0.6 + 1e-9) & (result.t < 1.15 - 1e-9)
+    assert not result.work[sel].any()
+    np.testing.assert_array_equal(result.u[sel], 0.0)
+    e = result.effort[sel]
+    np.testing.assert_allclose(e[-1], e[0], rtol=EFFORT_ROUNDOFF_RTOL)
+
+
+def test_compile_and_run_times_are_reported_apart(result):
+    timings = result.timings
+    assert timings["compile_s"] > 0
+    assert timings["run_s"] > 0
+    assert timings["compile_s"] != timings["run_s"]
+
+
+def test_metadata_names_the_scenario_and_versions(result):
+    meta = result.metadata
+    assert meta["scenario"] == "short-fig4"
+    assert meta["inverse"] == "exact"
+    versions = meta["versions"]
+    for package in ("armsync", "jax", "jaxlib", "diffrax", "equinox", "numpy"):
+        assert versions[package] == metadata.version(package), package
+    assert "python" in versions
