@@ -380,6 +380,18 @@ def _status(code, t_end, y_out, sig, options: SolverOptions, inverse: str) -> St
             t=t_end,
             agent=agent + 1,
         )
+    speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
+    if np.max(speed) >= options.speed_limit:
+        # e.g. the state became non-finite inside a step and the event's bisection could
+        # not converge on the jump: still a divergence, not a solver fault.
+        bad = int(np.argmax(speed))
+        return Status(
+            "diverged",
+            f"agent {bad + 1}: joint speed left the finite range or reached "
+            f"{options.speed_limit:g} rad/s near t = {t_end:.6g} s",
+            t=t_end,
+            agent=bad + 1,
+        )
     messages = diffrax.RESULTS._index_to_message
     message = messages[code].split("\n")[0] if 0 <= code < len(messages) else f"code {code}"
     return Status(
