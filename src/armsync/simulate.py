@@ -111,16 +111,24 @@ class _Args(eqx.Module):
     det_sign: jnp.ndarray  # (N,) sign of det J_i at t0: the watch sees a sign change too
 
 
+def _jacobian_measure(jac):
+    """det J (signed) for a square J; sqrt(det J J^T) for a redundant arm."""
+    if jac.shape[0] == jac.shape[1]:
+        return jnp.linalg.det(jac)
+    return jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
+
+
+def _jacobian_measures(arms, q):
+    """(N,) measure of every agent, without the dynamics (for the singular watch)."""
+    return jax.vmap(lambda arm, qi: _jacobian_measure(arm.jacobian(qi)))(arms, q)
+
+
 def _kinematics(arms, q, dq):
-    """Per-agent x, dx, J, M, C dq and det J (signed; sqrt(det J J^T) for redundant arms),
-    vmapped over the stacked arms."""
+    """Per-agent x, dx, J, M, C dq and the Jacobian measure, vmapped over the stacked arms."""
 
     def one(arm, qi, dqi):
         jac = arm.jacobian(qi)
-        if jac.shape[0] == jac.shape[1]:
-            manip = jnp.linalg.det(jac)
-        else:
-            manip = jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
+        manip = _jacobian_measure(jac)
         return (
             arm.position(qi),
             jac @ dqi,
@@ -175,7 +183,7 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
             return speed
         # Signed det J: an arm that passes straight through a singular configuration within
         # one step changes its sign, so the crossing cannot hide between two step ends.
-        det = _kinematics(args.network.arms, q, dq)[-1] * args.det_sign
+        det = _jacobian_measures(args.network.arms, q) * args.det_sign
         return jnp.minimum(speed, jnp.min(det) / threshold - 1.0)
 
     # Bisection, not Newton: when several agents cross at once the minimum has kinks that
@@ -279,7 +287,7 @@ def simulate(
     jumps = np.asarray(schedule.switch_times(t0, t1), dtype=float)
     y0 = (jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents))
     ts = jnp.asarray(save_times(t0, t1, save_dt))
-    det0 = np.asarray(_kinematics(network.arms, y0[0], y0[1])[-1])
+    det0 = np.asarray(_jacobian_measures(network.arms, y0[0]))
     args = _Args(network=network, control=control, desired=desired, starts=starts, ends=ends,
                  det_sign=jnp.asarray(np.where(det0 < 0, -1.0, 1.0)))
     manip0 = np.abs(det0)
@@ -342,37 +350,39 @@ def simulate(
 
 
 def _status(code, t_end, y_out, sig, options: SolverOptions, inverse: str) -> Status:
-    ok = diffrax.RESULTS.successful._value
-    event = diffrax.RESULTS.event_occurred._value
-    max_steps = diffrax.RESULTS.max_steps_reached._value
     manip = np.asarray(sig["manip"])[-1]
     dq = np.asarray(y_out[1])[-1]
-    if code == ok:
+    speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
+
+    def diverged() -> Status:
+        agent = int(np.argmax(speed))
+        return Status(
+            "diverged",
+            f"agent {agent + 1}: joint speed left the finite range or reached "
+            f"{options.speed_limit:g} rad/s at t = {t_end:.6g} s",
+            t=t_end,
+            agent=agent + 1,
+        )
+
+    if code == diffrax.RESULTS.successful._value:
         return Status("ok", "completed", t=t_end)
-    if code == event:
-        speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
-        speed_margin = 1.0 - speed / options.speed_limit
-        th = options.singular_threshold
+    th = options.singular_threshold
+    if code == diffrax.RESULTS.event_occurred._value:
         manip_margin = manip / th - 1.0 if th else np.full_like(manip, np.inf)
-        if np.min(speed_margin) <= np.min(manip_margin):
-            agent = int(np.argmin(speed_margin))
-            return Status(
-                "diverged",
-                f"agent {agent + 1}: joint speed left the finite range or reached "
-                f"{options.speed_limit:g} rad/s at t = {t_end:.6g} s",
-                t=t_end,
-                agent=agent + 1,
-            )
+        if np.min(1.0 - speed / options.speed_limit) <= np.min(manip_margin):
+            return diverged()
         agent = int(np.argmin(manip))
+        hint = ("(exact inverse); try the damped inverse" if inverse == "exact"
+                else f"({inverse} inverse)")
         return Status(
             "singular",
             f"agent {agent + 1}: |det J| fell to the threshold {th:g} at t = {t_end:.6g} s "
-            + ("(exact inverse); try the damped inverse" if inverse == "exact" else f"({inverse} inverse)"),
+            + hint,
             t=t_end,
             agent=agent + 1,
         )
     agent = int(np.argmin(manip))
-    if code == max_steps:
+    if code == diffrax.RESULTS.max_steps_reached._value:
         return Status(
             "max_steps",
             f"step budget of {options.max_steps} steps spent at t = {t_end:.6g} s "
@@ -380,18 +390,10 @@ def _status(code, t_end, y_out, sig, options: SolverOptions, inverse: str) -> St
             t=t_end,
             agent=agent + 1,
         )
-    speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
     if np.max(speed) >= options.speed_limit:
         # e.g. the state became non-finite inside a step and the event's bisection could
         # not converge on the jump: still a divergence, not a solver fault.
-        bad = int(np.argmax(speed))
-        return Status(
-            "diverged",
-            f"agent {bad + 1}: joint speed left the finite range or reached "
-            f"{options.speed_limit:g} rad/s near t = {t_end:.6g} s",
-            t=t_end,
-            agent=bad + 1,
-        )
+        return diverged()
     messages = diffrax.RESULTS._index_to_message
     message = messages[code].split("\n")[0] if 0 <= code < len(messages) else f"code {code}"
     return Status(
