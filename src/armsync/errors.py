@@ -32,3 +32,7 @@ class RobotError(ArmsyncError, ValueError):
 class SimulationError(ArmsyncError, RuntimeError):
     """A simulation could not be set up or run. Runtime failures (singular Jacobian,
     divergence) are reported in ``Result.status`` instead of raised."""
+
+
+class DesignError(ArmsyncError, ValueError):
+    """Bad input to a design computation (bounds, Theorem 4.1 check, synthesis)."""
