@@ -359,7 +359,8 @@ def test_docs_mention_every_schema_field():
     text = DOCS.read_text()
     keys = (schema._TOP_KEYS | schema._ROBOT_KEYS | schema._AGENT_KEYS | schema._GRAPH_KEYS
             | schema._DESIRED_KEYS | schema._CONTROL_KEYS | schema._SOLVER_KEYS
-            | schema._SIMULATION_KEYS | schema._OUTPUT_KEYS
+            | schema._SIMULATION_KEYS | schema._OUTPUT_KEYS | schema._DESIGN_KEYS
+            | schema._PRINTED_BOUNDS_KEYS | set(schema.PRINTED_FIGURES)
             | {"period", "work", "offset", "work_min", "work_max", "rest_min", "rest_max",
                "seed"})
     missing = sorted(k for k in keys if f"`{k}`" not in text)
@@ -377,6 +378,13 @@ ZERO_4 = [[0.0] * 4 for _ in range(4)]
 BAD = [
     ("unknown-top-level-key", [("colour", "red")], "scenario.colour", "unknown field"),
     ("unknown-key-in-control", [("control.lamda", 37)], "control.lamda", "allowed"),
+    ("design-eps-negative", [("design", {"eps": -1})], "design.eps", "> 0"),
+    ("design-unknown-key", [("design", {"epsilon": 1})], "design.epsilon", "unknown"),
+    ("design-printed-bound-zero", [("design", {"printed_bounds": {"Mbar": 1, "Mlow": 0,
+                                                                 "Jbar": 1}})],
+     "design.printed_bounds.Mlow", "> 0"),
+    ("design-printed-unknown", [("design", {"printed": {"xi3": 1}})], "design.printed.xi3",
+     "unknown"),
     ("unknown-key-in-robot", [("robots.arm_a.mass", 2.0)], "robots.arm_a.mass", "unknown"),
     ("unknown-key-in-agent", [("agents[2].qdot", [0, 0])], "agents[2].qdot", "unknown"),
     ("unknown-key-in-edge", [("graph.edges[2].w", 1)], "graph.edges[2].w", "unknown"),

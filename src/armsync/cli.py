@@ -61,6 +61,27 @@ def _parser():
     rep.add_argument("--quiet", action="store_true", help="no progress bars (the default)")
     rep.set_defaults(func=_cmd_reproduce)
 
+    des = sub.add_parser(
+        "design", help="Theorem 4.1: bounds, conditions, synthesis of gains and pinning")
+    des.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
+    des.add_argument("--eps", type=float, help="the theorem's eps (default: design.eps or 10)")
+    des.add_argument("--synthesize", choices=("c", "k", "mix"),
+                     help="find the least-cost gains for the scenario's pinned set: minimise "
+                          "c, sum k_i, or w_c c + w_k sum k_i")
+    des.add_argument("--weights", type=_weights, default=(1.0, 1.0), metavar="WC,WK",
+                     help="weights of the mix objective (default 1,1)")
+    des.add_argument("--uniform-k", action="store_true",
+                     help="one k for all pinned agents (the paper's style)")
+    des.add_argument("--rho", type=float, help="rho of (14) the synthesis aims at (default 1)")
+    des.add_argument("--c-max", type=float, help="cap on c (also: smallest pinned sets)")
+    des.add_argument("--k-max", type=float, help="cap on every k_i (also: smallest pinned sets)")
+    des.add_argument("--no-simulate", action="store_true",
+                     help="skip the runs (delta from the ideal motion only; no check of the "
+                          "synthesised design)")
+    des.add_argument("--out", help="output folder for design.json, design.md and the "
+                                   "synthesised scenario (default out/design-NAME)")
+    des.set_defaults(func=_cmd_design)
+
     lst = sub.add_parser("list", help="list the built-in scenarios")
     lst.set_defaults(func=_cmd_list)
     return p
@@ -166,6 +187,31 @@ def _cmd_reproduce(args) -> int:
 
     report = reproduce_paper(args.out, progress=args.progress)
     print(f"\nwrote {args.out}/reproduce.md, reproduce.json and {len(report['figures'])} figures")
+    return EXIT_OK
+
+
+def _weights(text: str) -> tuple[float, float]:
+    try:
+        wc, wk = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected two numbers WC,WK") from None
+    if not (wc >= 0 and wk >= 0 and wc + wk > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: weights must be >= 0, not both 0")
+    return wc, wk
+
+
+def _cmd_design(args) -> int:
+    from armsync.report.design_report import design_scenario, format_design, write_design
+    from armsync.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    report = design_scenario(
+        scenario, eps=args.eps, synthesize=args.synthesize, weights=args.weights,
+        uniform_k=args.uniform_k, rho=args.rho, c_max=args.c_max, k_max=args.k_max,
+        simulate=not args.no_simulate, log=lambda m: print(m, file=sys.stderr))
+    files = write_design(report, args.out or f"out/design-{scenario.name}")
+    print(format_design(report))
+    print(f"\nwrote {', '.join(files.values())}")
     return EXIT_OK
 
 

@@ -28,7 +28,7 @@ LAWS = ("intermittent", "continuous")
 BUILTIN_PACKAGE = "armsync.scenario.builtin"
 
 _TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "schedule",
-             "control", "solver", "simulation", "output"}
+             "control", "solver", "simulation", "output", "design"}
 _ROBOT_KEYS = {"kind", "link_lengths", "link_masses", "com_distances", "inertias", "gravity",
                "task"}
 _AGENT_KEYS = {"robot", "q0", "dq0"}
@@ -39,6 +39,16 @@ _SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshol
                 "speed_limit"}
 _SIMULATION_KEYS = {"t0", "t1"}
 _OUTPUT_KEYS = {"save_dt", "settle_time", "csv"}
+_DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
+_PRINTED_BOUNDS_KEYS = {"Mbar", "Mlow", "Jbar", "delta"}
+PRINTED_FIGURES = {
+    "xi2_min": "xi2 >= max((4 eps + Jbar^2)/(4 Mlow), 2 lambda)",
+    "xi1_low": "xi1 > xi2 (omega2 - omega1) / omega1",
+    "lambda_min": "lambda >= xi1 / 2 (A2)",
+    "a1_lhs": "lambda_min(c L^S + K - eps/2 I) (A1, left side)",
+    "a1_rhs": "Mbar xi1 / 2 (A1, right side)",
+}
+DEFAULT_EPS = 10.0  # the paper's Section 5 value; see docs/scenarios.md (design.eps)
 
 DEFAULT_DAMPING = 0.05  # m; see docs/scenarios.md (control.damping)
 
@@ -54,6 +64,23 @@ class ControlSpec:
     pinned: np.ndarray
     inverse: str
     damping: float
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignSpec:
+    """The design table: Theorem 4.1's free constants and what a source paper printed.
+
+    ``printed_bounds`` (Mbar, Mlow, Jbar, optional delta) and ``printed`` (figures of the
+    paper's own design, keys of ``PRINTED_FIGURES``) are claims to check, never inputs to a
+    simulation. ``xi1``/``xi2`` None: the best choice (armsync.design.theorem).
+    """
+
+    eps: float = DEFAULT_EPS
+    xi1: float | None = None
+    xi2: float | None = None
+    rho: float = 1.0
+    printed_bounds: dict | None = None
+    printed: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +105,7 @@ class Scenario:
     csv: bool
     source: str
     raw: dict
+    design: DesignSpec = DesignSpec()
 
     @property
     def n_agents(self) -> int:
@@ -243,13 +271,35 @@ def _build(data: dict, source_name: str) -> Scenario:
     if not isinstance(csv_flag, bool):
         raise ScenarioError(f"output.csv = {csv_flag!r}: expected true or false")
 
+    design = _design(data)
     _check_initial_jacobians(arms, q0, solver, control.inverse)
     return Scenario(
         name=name, description=description, robot_names=robot_names, arms=tuple(arms),
         q0=q0, dq0=dq0, graph=graph, desired=desired, schedule=schedule, control=control,
         solver=solver, t_span=(t0, t1), save_dt=save_dt, settle_time=settle, csv=csv_flag,
-        source=source_name, raw=data,
+        source=source_name, raw=data, design=design,
     )
+
+
+def _design(data) -> DesignSpec:
+    table = _table(data, "design", "design", _DESIGN_KEYS, required=False)
+    eps = _number(table, "eps", "design", default=DEFAULT_EPS, gt=0)
+    xi1 = _number(table, "xi1", "design", gt=0) if "xi1" in table else None
+    xi2 = _number(table, "xi2", "design", gt=0) if "xi2" in table else None
+    rho = _number(table, "rho", "design", default=1.0, gt=0)
+    printed_bounds = None
+    if "printed_bounds" in table:
+        pb = _table(table, "printed_bounds", "design.printed_bounds", _PRINTED_BOUNDS_KEYS)
+        printed_bounds = {key: _number(pb, key, "design.printed_bounds", gt=0)
+                          for key in ("Mbar", "Mlow", "Jbar")}
+        if "delta" in pb:
+            printed_bounds["delta"] = _number(pb, "delta", "design.printed_bounds", gt=0)
+    printed = {}
+    if "printed" in table:
+        pt = _table(table, "printed", "design.printed", set(PRINTED_FIGURES))
+        printed = {key: _number(pt, key, "design.printed") for key in pt}
+    return DesignSpec(eps=eps, xi1=xi1, xi2=xi2, rho=rho, printed_bounds=printed_bounds,
+                      printed=printed)
 
 
 def _robots(data) -> dict[str, PlanarArm]:
