@@ -217,6 +217,9 @@ class Schedule(abc.ABC):
         }
 
 
+_DIRECT_INTERVALS = 64
+
+
 def work_indicator(t, starts, ends):
     """JAX indicator of closed work intervals: True iff ``starts[k] <= t <= ends[k]`` for
     some ``k``. Pure and jit-able; ``t`` may be a scalar or an array. O(log m) per time.
@@ -230,6 +233,11 @@ def work_indicator(t, starts, ends):
     ends = jnp.asarray(ends, dtype=jnp.float64)
     if starts.shape[0] == 0:
         return jnp.zeros(t.shape, dtype=bool)
+    if starts.shape[0] <= _DIRECT_INTERVALS:
+        # A few intervals: compare with all of them (one fused kernel; the binary search
+        # is a while loop, several kernels, on the solver's hot path).
+        tt = t[..., None]
+        return jnp.any((starts <= tt) & (tt <= ends), axis=-1)
     # The last interval starting at or before t is the only one that can contain t.
     k = jnp.searchsorted(starts, t, side="right") - 1
     inside = t <= ends[jnp.clip(k, 0, starts.shape[0] - 1)]

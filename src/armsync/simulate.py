@@ -29,6 +29,7 @@ import numpy as np
 import optimistix as optx
 
 from armsync import _jax  # noqa: F401
+from armsync._linalg import det_small, solve_small
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.errors import SimulationError
 from armsync.result import Result, Status
@@ -114,8 +115,8 @@ class _Args(eqx.Module):
 def _jacobian_measure(jac):
     """det J (signed) for a square J; sqrt(det J J^T) for a redundant arm."""
     if jac.shape[0] == jac.shape[1]:
-        return jnp.linalg.det(jac)
-    return jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
+        return det_small(jac)
+    return jnp.sqrt(jnp.abs(det_small(jac @ jac.T)))
 
 
 def _jacobian_measures(arms, q):
@@ -127,16 +128,9 @@ def _kinematics(arms, q, dq):
     """Per-agent x, dx, J, M, C dq and the Jacobian measure, vmapped over the stacked arms."""
 
     def one(arm, qi, dqi):
-        jac = arm.jacobian(qi)
-        manip = _jacobian_measure(jac)
-        return (
-            arm.position(qi),
-            jac @ dqi,
-            jac,
-            arm.mass_matrix(qi),
-            arm.coriolis_force(qi, dqi),
-            manip,
-        )
+        x, jac, mass, cdq = arm.dynamics(qi, dqi)
+        dx = jnp.sum(jac * dqi, axis=-1)  # J dq without a (kernel-splitting) matrix product
+        return x, dx, jac, mass, cdq, _jacobian_measure(jac)
 
     return jax.vmap(one)(arms, q, dq)
 
@@ -157,7 +151,7 @@ def closed_loop(t, y, args: _Args, work=None):
     if work is None:
         work = work_indicator(t, args.starts, args.ends)
     tau_c, u, s = args.control.torques(work, x, dx, jac, xd, dxd, args.network.coupling)
-    ddq = jnp.linalg.solve(mass, (tau_c + u - cdq)[..., None])[..., 0]
+    ddq = solve_small(mass, tau_c + u - cdq)
     dy = (dq, ddq, jnp.sum(u**2, axis=-1))
     signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, manip=jnp.abs(manip), work=work)
     return dy, signals
@@ -165,6 +159,27 @@ def closed_loop(t, y, args: _Args, work=None):
 
 def vector_field(t, y, args):
     return closed_loop(t, y, args)[0]
+
+
+def _flatten(y) -> jnp.ndarray:
+    """(q, dq, effort) -> one vector [q.ravel(), dq.ravel(), effort]."""
+    q, dq, effort = y
+    return jnp.concatenate([q.reshape(-1), dq.reshape(-1), effort])
+
+
+def _unflatten(v: jnp.ndarray, n_agents: int, n_dof: int):
+    """The inverse of :func:`_flatten`, along the last axis (leading axes kept)."""
+    m = n_agents * n_dof
+    lead = v.shape[:-1]
+    return (v[..., :m].reshape(*lead, n_agents, n_dof),
+            v[..., m:2 * m].reshape(*lead, n_agents, n_dof), v[..., 2 * m:])
+
+
+def _flat_field(t, v, args):
+    """The vector field on the flat state: diffrax's per-step work (stage sums, error norm,
+    interpolation) then runs on one array instead of three, about half the step cost."""
+    n, d = args.network.arms.link_lengths.shape
+    return _flatten(vector_field(t, _unflatten(v, n, d), args))
 
 
 @functools.lru_cache(maxsize=32)
@@ -176,7 +191,7 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     def margin(t, y, args, **kwargs):
         """> 0 while the run may go on. Both parts are continuous in t, so the crossing is
         located by bisection on the step's interpolant, whichever agent or cause it is."""
-        q, dq, _ = y
+        q, dq, _ = _unflatten(y, *args.network.arms.link_lengths.shape)
         speed = 1.0 - jnp.max(jnp.abs(dq)) / options.speed_limit
         speed = jnp.where(jnp.all(jnp.isfinite(dq)) & jnp.all(jnp.isfinite(q)), speed, -1.0)
         if threshold <= 0:
@@ -196,13 +211,14 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
         controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol)
         if has_jumps:
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
+        shape = args.network.arms.link_lengths.shape
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(vector_field),
+            diffrax.ODETerm(_flat_field),
             solver,
             ts[0],
             ts[-1],
             options.dt0,
-            y0,
+            _flatten(y0),
             args,
             saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
             stepsize_controller=controller,
@@ -212,7 +228,8 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
             progress_meter=meter,
         )
         (ts_saved, t_final), (ys_saved, y_final) = sol.ts, sol.ys
-        return ts_saved, ys_saved, t_final[0], y_final, sol.result._value, sol.stats
+        return (ts_saved, _unflatten(ys_saved, *shape), t_final[0],
+                _unflatten(y_final, *shape), sol.result._value, sol.stats)
 
     return jax.jit(solve)
 

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync import _jax  # noqa: F401
+from armsync._linalg import solve_small
 from armsync.errors import SimulationError
 
 INVERSES = ("exact", "damped")
@@ -96,11 +97,10 @@ class PinningControl(eqx.Module):
         """J^{-1} v for one agent (exact, pseudo- or damped inverse)."""
         m, n = jac.shape
         if self.inverse == "damped":
-            jjt = jac @ jac.T + self.damping**2 * jnp.eye(m)
-            return jac.T @ jnp.linalg.solve(jjt, v)
+            return _jt_times(jac, solve_small(_jjt(jac) + self.damping**2 * jnp.eye(m), v))
         if m == n:
-            return jnp.linalg.solve(jac, v)
-        return jac.T @ jnp.linalg.solve(jac @ jac.T, v)
+            return solve_small(jac, v)
+        return _jt_times(jac, solve_small(_jjt(jac), v))
 
     def torques(self, work, x, dx, jac, xd, dxd, coupling: EdgeCoupling):
         """Coupling and control torques of all agents at one instant.
@@ -118,8 +118,18 @@ class PinningControl(eqx.Module):
         s = jax.vmap(self.solve_jacobian)(jac, de + self.lam * e)
         work = jnp.asarray(work, dtype=x.dtype)
         tau_coupling = (work * self.c) * coupling.consensus(s)
-        jt_e = jnp.einsum("imn,im->in", jac, e)
+        jt_e = jnp.sum(jac * e[:, :, None], axis=1)
         u = (work * self.pinned * self.k)[:, None] * (-s) - (
             work * self.pinned * self.lam
         )[:, None] * jt_e
         return tau_coupling, u, s
+
+
+# Products of the tiny per-agent matrices as broadcast sums: they fuse with the elementwise
+# code around them, where a matrix product would be a kernel of its own.
+def _jjt(jac):
+    return jnp.sum(jac[:, None, :] * jac[None, :, :], axis=-1)
+
+
+def _jt_times(jac, w):
+    return jnp.sum(jac * w[:, None], axis=0)

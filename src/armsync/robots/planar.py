@@ -134,6 +134,20 @@ class PlanarArm(eqx.Module):
         r = self._lever_arms()
         return jnp.einsum("k,ka,kb->ab", self.link_masses, r, r)
 
+    def _gram_entries(self) -> list[list[jnp.ndarray]]:
+        """G of :meth:`_gram` entry by entry: G[a][b] = sum_{k >= max(a, b)} m_k r_ka r_kb."""
+        n = self.n_dof
+        m, l, lc = self.link_masses, self.link_lengths, self.com_distances
+
+        def r(k, a):
+            return lc[k] if a == k else l[a]
+
+        g = [[None] * n for _ in range(n)]
+        for a in range(n):
+            for b in range(a, n):
+                g[a][b] = g[b][a] = sum(m[k] * r(k, a) * r(k, b) for k in range(b, n))
+        return g
+
     def _inertia_offset(self) -> jnp.ndarray:
         """Ibar[i, j] = sum_{k >= max(i, j)} I_k."""
         tail = jnp.cumsum(self.inertias[::-1])[::-1]
@@ -206,6 +220,65 @@ class PlanarArm(eqx.Module):
         if self.task == "pose":
             rows.append(jnp.ones_like(q))
         return jnp.stack(rows)
+
+    def dynamics(self, q: jnp.ndarray, dq: jnp.ndarray):
+        """(h(q), J(q), M(q), C(q, dq) dq) at once, sharing one sin/cos per link.
+
+        In absolute angles phi = T^T q the inertia is H(phi) = G o cos(phi_a - phi_b) +
+        diag(I) with M = T H T^T, and the Coriolis/centrifugal force is
+        C(q, dq) dq = T (G o sin(phi_a - phi_b)) dphi^2 (a planar chain has no Coriolis
+        terms in absolute angles), dphi = T^T dq; column j of J is
+        sum_{a >= j} l_a (-sin phi_a, cos phi_a). cos/sin of the differences come from the
+        angle-sum identities, so this costs n sines and n cosines. Written entry by entry
+        (n is static and small) so that, vmapped over agents, it compiles to a few fused
+        elementwise kernels instead of many small matrix products. Equal to
+        :meth:`mass_matrix`, :meth:`coriolis_force`, :meth:`position`, :meth:`jacobian`
+        (tests).
+        """
+        n = self.n_dof
+        phi, dphi = [q[0]], [dq[0]]
+        for a in range(1, n):
+            phi.append(phi[-1] + q[a])
+            dphi.append(dphi[-1] + dq[a])
+        c = [jnp.cos(p) for p in phi]
+        s = [jnp.sin(p) for p in phi]
+        gram = self._gram_entries()
+        inert = self.inertias
+        # H[a][b] (symmetric) and centrifugal force in absolute angles.
+        h = [[None] * n for _ in range(n)]
+        f = []
+        for a in range(n):
+            fa = 0.0
+            for b in range(n):
+                if a == b:
+                    h[a][b] = gram[a][a] + inert[a]
+                    continue
+                cos_ab = c[a] * c[b] + s[a] * s[b]
+                sin_ab = s[a] * c[b] - c[a] * s[b]
+                h[a][b] = gram[a][b] * cos_ab
+                fa = fa + gram[a][b] * sin_ab * dphi[b] * dphi[b]
+            f.append(fa)
+
+        def tail(values, i):  # sum_{a >= i} values[a]  (T v)_i
+            out = values[n - 1]
+            for a in range(n - 2, i - 1, -1):
+                out = out + values[a]
+            return out
+
+        # M = T H T^T: M[i][j] = sum_{a >= i, b >= j} H[a][b].
+        row_tails = [[tail([h[a][b] for b in range(n)], j) for j in range(n)] for a in range(n)]
+        mass = jnp.stack([jnp.stack([tail([row_tails[a][j] for a in range(n)], i)
+                                     for j in range(n)]) for i in range(n)])
+        cdq = jnp.stack([tail(f, i) for i in range(n)])
+        lc = [self.link_lengths[a] * c[a] for a in range(n)]
+        ls = [self.link_lengths[a] * s[a] for a in range(n)]
+        rows = [jnp.stack([-tail(ls, j) for j in range(n)]),
+                jnp.stack([tail(lc, j) for j in range(n)])]
+        pos = [tail(lc, 0), tail(ls, 0)]
+        if self.task == "pose":
+            rows.append(jnp.ones_like(q))
+            pos.append(phi[-1])
+        return jnp.stack(pos), jnp.stack(rows), mass, cdq
 
     def reach(self) -> jnp.ndarray:
         """Sum of link lengths [m]: no task-space point farther than this is reachable."""
