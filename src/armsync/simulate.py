@@ -43,6 +43,11 @@ SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
 }
 
 
+# "rms": diffrax's default RMS norm of the scaled error; "max": the largest component, for
+# systems that stack independent runs (an RMS would average one run's error away).
+ERROR_NORMS = ("rms", "max")
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class SolverOptions:
     """How to integrate.
@@ -60,6 +65,7 @@ class SolverOptions:
         singular_threshold: stop with status ``singular`` when an agent's |det J| (in m^n;
             sqrt(det J J^T) for redundant arms) falls to this. None disables the watch.
         speed_limit: stop with status ``diverged`` when a joint speed exceeds this [rad/s].
+        error_norm: ``"rms"`` (default) or ``"max"`` norm of the step's scaled error.
     """
 
     method: str = "dopri8"
@@ -69,8 +75,12 @@ class SolverOptions:
     max_steps: int = 2_000_000
     singular_threshold: float | None = 1e-3
     speed_limit: float = 1e4
+    error_norm: str = "rms"
 
     def __post_init__(self):
+        if self.error_norm not in ERROR_NORMS:
+            raise SimulationError(f"solver.error_norm = {self.error_norm!r}: expected one of "
+                                  f"{', '.join(ERROR_NORMS)}")
         if self.method not in SOLVERS:
             raise SimulationError(
                 f"solver.method = {self.method!r}: expected one of {', '.join(SOLVERS)}"
@@ -208,7 +218,8 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
 
     def solve(args: _Args, y0, ts, jump_ts):
-        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol)
+        norm = optx.max_norm if options.error_norm == "max" else optx.rms_norm
+        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol, norm=norm)
         if has_jumps:
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
         shape = args.network.arms.link_lengths.shape
@@ -342,7 +353,8 @@ def simulate(
     start = time.perf_counter()
     sig = jax.device_get(_compiled_signals()(args, jnp.asarray(t_out), y_out))
     signals_s = time.perf_counter() - start
-    status = _status(int(code), t_end, y_out, sig, solver, control.inverse)
+    status = _status(int(code), t_end, np.asarray(sig["manip"])[-1], np.asarray(y_out[1])[-1],
+                     solver, control.inverse)
     stats = {k: int(np.asarray(v)) for k, v in stats.items() if np.asarray(v).ndim == 0}
     timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s)
     return Result(
@@ -366,9 +378,15 @@ def simulate(
     )
 
 
-def _status(code, t_end, y_out, sig, options: SolverOptions, inverse: str) -> Status:
-    manip = np.asarray(sig["manip"])[-1]
-    dq = np.asarray(y_out[1])[-1]
+def status_from_code(code: int, t_end: float, q_end, dq_end, arms,
+                     options: SolverOptions, inverse: str) -> Status:
+    """How a run ended, from diffrax's result code and the state where it stopped."""
+    manip = np.abs(np.asarray(_jacobian_measures(arms, jnp.asarray(q_end))))
+    return _status(code, t_end, manip, np.asarray(dq_end), options, inverse)
+
+
+def _status(code, t_end, manip, dq, options: SolverOptions, inverse: str) -> Status:
+    """``manip`` (N,) |det J| and ``dq`` (N, n) at the stop."""
     speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
 
     def diverged() -> Status:
