@@ -61,6 +61,28 @@ def _parser():
     rep.add_argument("--quiet", action="store_true", help="no progress bars (the default)")
     rep.set_defaults(func=_cmd_reproduce)
 
+    bat = sub.add_parser("batch", help="many runs of a scenario in one compiled solve; one "
+                                       "Parquet row per run")
+    bat.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
+    bat.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC",
+                     help="what to vary: a list (1,2,3), linspace(A,B,N), range(A,B,STEP), "
+                          "uniform(A,B), normal(M,S), loguniform(A,B), perturb(S); fields "
+                          "control.k, control.k[I], control.lambda, control.c, "
+                          "desired.params.NAME, agents.q0, agents[I].q0[J], schedule.seed")
+    bat.add_argument("--runs", type=int, default=1,
+                     help="runs per grid point (distributions are drawn for each)")
+    bat.add_argument("--seed", type=int, default=0, help="seed of the random draws")
+    bat.add_argument("--chunk-size", type=int, default=256,
+                     help="runs per compiled solve (memory grows with it)")
+    bat.add_argument("--workers", type=int, default=1, help="processes (one per core)")
+    bat.add_argument("--mode", choices=("vmap", "stack"), default="vmap",
+                     help="vmap: each run its own steps (default); stack: one block-diagonal "
+                          "system")
+    bat.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
+    bat.add_argument("--out", required=True, help="output folder (resumes if interrupted)")
+    bat.add_argument("--quiet", action="store_true", help="no progress bar")
+    bat.set_defaults(func=_cmd_batch)
+
     lst = sub.add_parser("list", help="list the built-in scenarios")
     lst.set_defaults(func=_cmd_list)
     return p
@@ -166,6 +188,27 @@ def _cmd_reproduce(args) -> int:
 
     report = reproduce_paper(args.out, progress=args.progress)
     print(f"\nwrote {args.out}/reproduce.md, reproduce.json and {len(report['figures'])} figures")
+    return EXIT_OK
+
+
+def _cmd_batch(args) -> int:
+    from armsync.scenario import load_scenario
+    from armsync.sweep import parse_vary, run_sweep
+
+    scenario = load_scenario(args.scenario)
+    if args.inverse:
+        scenario = scenario.with_inverse(args.inverse)
+    if not args.vary:
+        raise ArmsyncError("--vary: give at least one FIELD=SPEC")
+    varies = [parse_vary(v) for v in args.vary]
+    summary = run_sweep(scenario, varies, args.out, runs=args.runs, seed=args.seed,
+                        chunk_size=args.chunk_size, workers=args.workers, mode=args.mode,
+                        progress=not args.quiet, log=lambda m: print(m, file=sys.stderr))
+    print(f"armsync batch: {summary['n_runs']} runs of {scenario.name} in "
+          f"{summary['wall_s']:.2f} s ({summary['n_chunks']} chunks, {args.workers} worker(s));"
+          f" compile {sum(summary['compile_s']):.2f} s, solve {sum(summary['run_s']):.2f} s")
+    print("status: " + ", ".join(f"{k} {v}" for k, v in summary["status_counts"].items()))
+    print(f"wrote {summary['files']['table']} and {summary['files']['manifest']}")
     return EXIT_OK
 
 
