@@ -29,6 +29,7 @@ import numpy as np
 import optimistix as optx
 
 from armsync import _jax  # noqa: F401
+from armsync._linalg import det_small, solve_small
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.errors import SimulationError
 from armsync.result import Result, Status
@@ -40,6 +41,11 @@ SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
     "dopri8": diffrax.Dopri8,
     "kvaerno5": diffrax.Kvaerno5,
 }
+
+
+# "rms": diffrax's default RMS norm of the scaled error; "max": the largest component, for
+# systems that stack independent runs (an RMS would average one run's error away).
+ERROR_NORMS = ("rms", "max")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -59,6 +65,7 @@ class SolverOptions:
         singular_threshold: stop with status ``singular`` when an agent's |det J| (in m^n;
             sqrt(det J J^T) for redundant arms) falls to this. None disables the watch.
         speed_limit: stop with status ``diverged`` when a joint speed exceeds this [rad/s].
+        error_norm: ``"rms"`` (default) or ``"max"`` norm of the step's scaled error.
     """
 
     method: str = "dopri8"
@@ -68,8 +75,12 @@ class SolverOptions:
     max_steps: int = 2_000_000
     singular_threshold: float | None = 1e-3
     speed_limit: float = 1e4
+    error_norm: str = "rms"
 
     def __post_init__(self):
+        if self.error_norm not in ERROR_NORMS:
+            raise SimulationError(f"solver.error_norm = {self.error_norm!r}: expected one of "
+                                  f"{', '.join(ERROR_NORMS)}")
         if self.method not in SOLVERS:
             raise SimulationError(
                 f"solver.method = {self.method!r}: expected one of {', '.join(SOLVERS)}"
@@ -114,8 +125,8 @@ class _Args(eqx.Module):
 def _jacobian_measure(jac):
     """det J (signed) for a square J; sqrt(det J J^T) for a redundant arm."""
     if jac.shape[0] == jac.shape[1]:
-        return jnp.linalg.det(jac)
-    return jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
+        return det_small(jac)
+    return jnp.sqrt(jnp.abs(det_small(jac @ jac.T)))
 
 
 def _jacobian_measures(arms, q):
@@ -127,16 +138,9 @@ def _kinematics(arms, q, dq):
     """Per-agent x, dx, J, M, C dq and the Jacobian measure, vmapped over the stacked arms."""
 
     def one(arm, qi, dqi):
-        jac = arm.jacobian(qi)
-        manip = _jacobian_measure(jac)
-        return (
-            arm.position(qi),
-            jac @ dqi,
-            jac,
-            arm.mass_matrix(qi),
-            arm.coriolis_force(qi, dqi),
-            manip,
-        )
+        x, jac, mass, cdq = arm.dynamics(qi, dqi)
+        dx = jnp.sum(jac * dqi, axis=-1)  # J dq without a (kernel-splitting) matrix product
+        return x, dx, jac, mass, cdq, _jacobian_measure(jac)
 
     return jax.vmap(one)(arms, q, dq)
 
@@ -157,7 +161,7 @@ def closed_loop(t, y, args: _Args, work=None):
     if work is None:
         work = work_indicator(t, args.starts, args.ends)
     tau_c, u, s = args.control.torques(work, x, dx, jac, xd, dxd, args.network.coupling)
-    ddq = jnp.linalg.solve(mass, (tau_c + u - cdq)[..., None])[..., 0]
+    ddq = solve_small(mass, tau_c + u - cdq)
     dy = (dq, ddq, jnp.sum(u**2, axis=-1))
     signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, manip=jnp.abs(manip), work=work)
     return dy, signals
@@ -165,6 +169,27 @@ def closed_loop(t, y, args: _Args, work=None):
 
 def vector_field(t, y, args):
     return closed_loop(t, y, args)[0]
+
+
+def _flatten(y) -> jnp.ndarray:
+    """(q, dq, effort) -> one vector [q.ravel(), dq.ravel(), effort]."""
+    q, dq, effort = y
+    return jnp.concatenate([q.reshape(-1), dq.reshape(-1), effort])
+
+
+def _unflatten(v: jnp.ndarray, n_agents: int, n_dof: int):
+    """The inverse of :func:`_flatten`, along the last axis (leading axes kept)."""
+    m = n_agents * n_dof
+    lead = v.shape[:-1]
+    return (v[..., :m].reshape(*lead, n_agents, n_dof),
+            v[..., m:2 * m].reshape(*lead, n_agents, n_dof), v[..., 2 * m:])
+
+
+def _flat_field(t, v, args):
+    """The vector field on the flat state: diffrax's per-step work (stage sums, error norm,
+    interpolation) then runs on one array instead of three, about half the step cost."""
+    n, d = args.network.arms.link_lengths.shape
+    return _flatten(vector_field(t, _unflatten(v, n, d), args))
 
 
 @functools.lru_cache(maxsize=32)
@@ -176,7 +201,7 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     def margin(t, y, args, **kwargs):
         """> 0 while the run may go on. Both parts are continuous in t, so the crossing is
         located by bisection on the step's interpolant, whichever agent or cause it is."""
-        q, dq, _ = y
+        q, dq, _ = _unflatten(y, *args.network.arms.link_lengths.shape)
         speed = 1.0 - jnp.max(jnp.abs(dq)) / options.speed_limit
         speed = jnp.where(jnp.all(jnp.isfinite(dq)) & jnp.all(jnp.isfinite(q)), speed, -1.0)
         if threshold <= 0:
@@ -193,16 +218,18 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
 
     def solve(args: _Args, y0, ts, jump_ts):
-        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol)
+        norm = optx.max_norm if options.error_norm == "max" else optx.rms_norm
+        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol, norm=norm)
         if has_jumps:
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
+        shape = args.network.arms.link_lengths.shape
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(vector_field),
+            diffrax.ODETerm(_flat_field),
             solver,
             ts[0],
             ts[-1],
             options.dt0,
-            y0,
+            _flatten(y0),
             args,
             saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
             stepsize_controller=controller,
@@ -212,7 +239,8 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
             progress_meter=meter,
         )
         (ts_saved, t_final), (ys_saved, y_final) = sol.ts, sol.ys
-        return ts_saved, ys_saved, t_final[0], y_final, sol.result._value, sol.stats
+        return (ts_saved, _unflatten(ys_saved, *shape), t_final[0],
+                _unflatten(y_final, *shape), sol.result._value, sol.stats)
 
     return jax.jit(solve)
 
@@ -325,7 +353,8 @@ def simulate(
     start = time.perf_counter()
     sig = jax.device_get(_compiled_signals()(args, jnp.asarray(t_out), y_out))
     signals_s = time.perf_counter() - start
-    status = _status(int(code), t_end, y_out, sig, solver, control.inverse)
+    status = _status(int(code), t_end, np.asarray(sig["manip"])[-1], np.asarray(y_out[1])[-1],
+                     solver, control.inverse)
     stats = {k: int(np.asarray(v)) for k, v in stats.items() if np.asarray(v).ndim == 0}
     timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s)
     return Result(
@@ -349,9 +378,15 @@ def simulate(
     )
 
 
-def _status(code, t_end, y_out, sig, options: SolverOptions, inverse: str) -> Status:
-    manip = np.asarray(sig["manip"])[-1]
-    dq = np.asarray(y_out[1])[-1]
+def status_from_code(code: int, t_end: float, q_end, dq_end, arms,
+                     options: SolverOptions, inverse: str) -> Status:
+    """How a run ended, from diffrax's result code and the state where it stopped."""
+    manip = np.abs(np.asarray(_jacobian_measures(arms, jnp.asarray(q_end))))
+    return _status(code, t_end, manip, np.asarray(dq_end), options, inverse)
+
+
+def _status(code, t_end, manip, dq, options: SolverOptions, inverse: str) -> Status:
+    """``manip`` (N,) |det J| and ``dq`` (N, n) at the stop."""
     speed = np.where(np.isfinite(dq).all(axis=-1), np.abs(dq).max(axis=-1), np.inf)
 
     def diverged() -> Status:

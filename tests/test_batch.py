@@ -1,0 +1,149 @@
+"""Batched runs (armsync.batch) and sweeps (armsync.sweep): same answers as single runs,
+per-run statuses, chunked and resumable output."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from armsync.batch import Variation, simulate_batch
+from armsync.errors import ScenarioError, SimulationError
+from armsync.scenario import build_control, build_network, load_scenario, run_scenario
+from armsync.sweep import parse_vary, plan_sweep, run_sweep
+
+# A member of a batch takes its own adaptive steps, like a single run; the same
+# floating-point operations in a different (batched) order agree to round-off, which the
+# adaptive controller can amplify over a run. 1e-9 m over 0.3 s is far below tolerance.
+BATCH_VS_SINGLE_ATOL = 1e-9
+
+
+def short(name, t1=0.3, inverse=None):
+    sc = load_scenario(name)
+    if inverse:
+        sc = sc.with_inverse(inverse)
+    return dataclasses.replace(sc, t_span=(0.0, t1), settle_time=0.0)
+
+
+def batch(sc, variation, **kw):
+    return simulate_batch(build_network(sc), build_control(sc), sc.schedule, sc.desired,
+                          sc.t_span, variation, q0=sc.q0, dq0=sc.dq0, solver=sc.solver,
+                          save_dt=sc.save_dt, **kw)
+
+
+def test_members_equal_single_runs():
+    sc = short("paper-fig4", inverse="damped")
+    rng = np.random.default_rng(1)
+    q0 = sc.q0[None] + rng.normal(scale=0.03, size=(3, 6, 2))
+    k = np.where(sc.control.pinned, 1.0, 0.0) * np.array([335.0, 200.0, 100.0])[:, None]
+    res = batch(sc, Variation(q0=q0, k=k, lam=np.array([37.0, 30.0, 25.0])))
+    for r in range(3):
+        raw = dict(sc.raw)
+        single = dataclasses.replace(
+            sc, q0=q0[r],
+            control=dataclasses.replace(sc.control, k=k[r], lam=[37.0, 30.0, 25.0][r]))
+        ref = run_scenario(single)
+        np.testing.assert_allclose(res.q[r], ref.q, atol=BATCH_VS_SINGLE_ATOL)
+        assert res.status[r].code == ref.status.code == "ok"
+        assert res.num_steps[r] == ref.stats["num_steps"]
+        del raw
+
+
+def test_one_singular_member_does_not_spoil_the_others():
+    # Exact inverse, singular watch on. With c = 8 agent 6 passes det J = 0 at 0.7232 s;
+    # with c = 0 no agent does before 0.74 s (the first singular crossing is at 0.7496 s).
+    sc = short("paper-fig4", t1=0.74)
+    res = batch(sc, Variation(c=np.array([8.0, 0.0])))
+    assert res.status[0].code == "singular" and res.status[0].agent == 6
+    assert res.status[1].code == "ok" and res.t_end[1] == pytest.approx(0.74)
+    assert np.isnan(res.q[0][-1]).all() and np.isfinite(res.q[1]).all()
+    ref = run_scenario(sc)
+    assert ref.status.code == "singular"
+    assert res.t_end[0] == pytest.approx(ref.status.t, abs=1e-9)
+    ok = run_scenario(dataclasses.replace(sc, control=dataclasses.replace(sc.control, c=0.0)))
+    np.testing.assert_allclose(res.q[1], ok.q, atol=BATCH_VS_SINGLE_ATOL)
+
+
+def test_stack_mode_matches_vmap_to_tolerance():
+    sc = short("paper-continuous", t1=0.2, inverse="damped")
+    q0 = sc.q0[None] + np.random.default_rng(2).normal(scale=0.02, size=(3, 6, 2))
+    a = batch(sc, Variation(q0=q0), mode="vmap")
+    b = batch(sc, Variation(q0=q0), mode="stack")
+    # different step sequences, each within rtol 1e-11: agree far below 1e-7 rad
+    np.testing.assert_allclose(a.q, b.q, atol=1e-7)
+    with pytest.raises(SimulationError, match="mode 'stack' needs the same lam"):
+        batch(sc, Variation(q0=q0, lam=np.array([30.0, 31.0, 32.0])), mode="stack")
+
+
+def test_variation_shapes_are_checked():
+    sc = short("paper-fig4", inverse="damped")
+    with pytest.raises(SimulationError, match=r"variation.k has shape \(2, 5\)"):
+        batch(sc, Variation(k=np.ones((2, 5))))
+    with pytest.raises(SimulationError, match="different run counts"):
+        batch(sc, Variation(k=np.ones((2, 6)), lam=np.ones(3)))
+
+
+@pytest.mark.parametrize("text, match", [
+    ("control.k", "expected FIELD=SPEC"),
+    ("control.kk=1,2", "unknown field"),
+    ("control.k=uniform(3, 1)", "needs B > A"),
+    ("control.k=linspace(1, 2, 0.5)", "integer N"),
+    ("agents.q0=1,2", "give a distribution"),
+    ("control.c=perturb(0.1)", "initial conditions"),
+    ("control.lambda=foo", "not a list of numbers"),
+])
+def test_bad_vary_specs(text, match):
+    with pytest.raises(ScenarioError, match=match):
+        parse_vary(text)
+
+
+def test_plan_grid_times_runs_and_redraws_singular_starts():
+    sc = short("paper-fig4")
+    plan = plan_sweep(sc, [parse_vary("control.k=100,200"),
+                           parse_vary("agents.q0=uniform(-3.14159, 3.14159)")], runs=50, seed=3)
+    assert plan.n_runs == 100
+    np.testing.assert_array_equal(np.unique(plan.columns["control.k"]), [100.0, 200.0])
+    k = plan.variation.k
+    assert np.all(k[:, ~sc.control.pinned] == 0)
+    from armsync.simulate import _jacobian_measures
+
+    arms = build_network(sc).arms
+    dets = np.stack([np.abs(np.asarray(_jacobian_measures(arms, q))) for q in plan.variation.q0])
+    assert dets.min() > 10 * sc.solver.singular_threshold
+    with pytest.raises(ScenarioError, match="agent 6 is not pinned"):
+        plan_sweep(sc, [parse_vary("control.k[6]=1,2")])
+
+
+def test_sweep_writes_parquet_and_resumes(tmp_path):
+    sc = short("paper-fig4", t1=0.2, inverse="damped")
+    varies = [parse_vary("control.k=200,335"), parse_vary("agents[2].q0[1]=perturb(0.01)")]
+    out = tmp_path / "sweep"
+    s1 = run_sweep(sc, varies, out, runs=2, chunk_size=2, progress=False)
+    table = pd.read_parquet(out / "runs.parquet")
+    assert len(table) == 4 and s1["n_chunks"] == 2
+    assert set(table["status"]) == {"ok"}
+    assert {"control.k", "agents[2].q0[1]", "max_error_after_t0", "final_error",
+            "num_steps", "control_effort"} <= set(table.columns)
+    # interrupted: one chunk lost; the rerun computes only that one, with the same rows
+    (out / "chunks" / "chunk-00001.parquet").unlink()
+    s2 = run_sweep(sc, varies, out, runs=2, chunk_size=2, progress=False)
+    assert s2["chunks_run"] == 1
+    again = pd.read_parquet(out / "runs.parquet")
+    pd.testing.assert_frame_equal(table.drop(columns=["compile_s", "chunk_run_s"]),
+                                  again.drop(columns=["compile_s", "chunk_run_s"]))
+    with pytest.raises(ScenarioError, match="holds a different sweep"):
+        run_sweep(sc, [parse_vary("control.k=1,2")], out, progress=False)
+
+
+def test_cli_batch(tmp_path, capsys):
+    from armsync.cli import main
+
+    out = tmp_path / "b"
+    rc = main(["batch", "paper-continuous", "--inverse", "damped", "--vary",
+               "control.k=100,335", "--out", str(out), "--quiet"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "2 runs of paper-continuous" in printed and "ok 2" in printed
+    table = pd.read_parquet(out / "runs.parquet")
+    assert table["control.k"].tolist() == [100.0, 335.0]
+    assert main(["batch", "paper-fig4", "--out", str(out)]) == 2  # no --vary
