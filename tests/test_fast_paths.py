@@ -57,3 +57,24 @@ def test_work_indicator_paths_agree():
     np.testing.assert_array_equal(many, inside)
     inside60 = np.any((starts[:60, None] <= t) & (t <= ends[:60, None]), axis=0)
     np.testing.assert_array_equal(few, inside60)
+
+
+def test_sincos_matches_numpy():
+    """fdlibm-style sin/cos of the hot path: 2.3e-16 absolute up to |x| = 1e5."""
+    from armsync._linalg import sincos
+
+    rng = np.random.default_rng(7)
+    for bound in (np.pi, 100.0, 1e5):
+        x = rng.uniform(-bound, bound, 100_000)
+        x[:5] = [0.0, np.pi / 2, -np.pi, np.pi / 4, 3 * np.pi / 4]
+        s, c = (np.asarray(v) for v in sincos(jnp.asarray(x)))
+        np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=2.3e-16)
+        np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=2.3e-16)
+
+
+def test_small_sum_equals_sum():
+    from armsync._linalg import small_sum
+
+    x = jnp.asarray(np.random.default_rng(3).normal(size=(4, 3, 5)))
+    for axis in (0, 1, 2, -1):
+        np.testing.assert_allclose(small_sum(x, axis), jnp.sum(x, axis=axis), atol=1e-14)

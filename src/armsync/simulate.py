@@ -29,7 +29,7 @@ import numpy as np
 import optimistix as optx
 
 from armsync import _jax  # noqa: F401
-from armsync._linalg import det_small, solve_small
+from armsync._linalg import det_small, small_sum, solve_small
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.errors import SimulationError
 from armsync.result import Result, Status
@@ -139,7 +139,7 @@ def _kinematics(arms, q, dq):
 
     def one(arm, qi, dqi):
         x, jac, mass, cdq = arm.dynamics(qi, dqi)
-        dx = jnp.sum(jac * dqi, axis=-1)  # J dq without a (kernel-splitting) matrix product
+        dx = small_sum(jac * dqi, axis=-1)  # J dq without a (kernel-splitting) matrix product
         return x, dx, jac, mass, cdq, _jacobian_measure(jac)
 
     return jax.vmap(one)(arms, q, dq)
@@ -162,7 +162,7 @@ def closed_loop(t, y, args: _Args, work=None):
         work = work_indicator(t, args.starts, args.ends)
     tau_c, u, s = args.control.torques(work, x, dx, jac, xd, dxd, args.network.coupling)
     ddq = solve_small(mass, tau_c + u - cdq)
-    dy = (dq, ddq, jnp.sum(u**2, axis=-1))
+    dy = (dq, ddq, small_sum(u**2, axis=-1))
     signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, manip=jnp.abs(manip), work=work)
     return dy, signals
 

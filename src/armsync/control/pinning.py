@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync import _jax  # noqa: F401
-from armsync._linalg import solve_small
+from armsync._linalg import small_sum, solve_small
 from armsync.errors import SimulationError
 
 INVERSES = ("exact", "damped")
@@ -118,7 +118,7 @@ class PinningControl(eqx.Module):
         s = jax.vmap(self.solve_jacobian)(jac, de + self.lam * e)
         work = jnp.asarray(work, dtype=x.dtype)
         tau_coupling = (work * self.c) * coupling.consensus(s)
-        jt_e = jnp.sum(jac * e[:, :, None], axis=1)
+        jt_e = small_sum(jac * e[:, :, None], axis=1)
         u = (work * self.pinned * self.k)[:, None] * (-s) - (
             work * self.pinned * self.lam
         )[:, None] * jt_e
@@ -128,8 +128,8 @@ class PinningControl(eqx.Module):
 # Products of the tiny per-agent matrices as broadcast sums: they fuse with the elementwise
 # code around them, where a matrix product would be a kernel of its own.
 def _jjt(jac):
-    return jnp.sum(jac[:, None, :] * jac[None, :, :], axis=-1)
+    return small_sum(jac[:, None, :] * jac[None, :, :], axis=-1)
 
 
 def _jt_times(jac, w):
-    return jnp.sum(jac * w[:, None], axis=0)
+    return small_sum(jac * w[:, None], axis=0)

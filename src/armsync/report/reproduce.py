@@ -38,7 +38,8 @@ PAPER_DEGREE_DIFFERENCES = [2, 1, 0, 0, -1, -2]
 PAPER_OMEGA = (0.6, 1.15)
 PAPER_FIG4_BOUND = 0.03  # "||x_i(t) - x_d(t)|| <= 0.03", Section 5
 # Theorem 4.1 arithmetic of Section 5 from the paper's printed bounds (eps = 10,
-# Mbar = 8.8, Mlow = 0.15, Jbar = 2.8); computed bounds are issue 3's `armsync design`.
+# Mbar = 8.8, Mlow = 0.15, Jbar = 2.8); `armsync design paper-fig4` redoes them with
+# computed bounds.
 PAPER_EPS, PAPER_MBAR, PAPER_MLOW, PAPER_JBAR = 10.0, 8.8, 0.15, 2.8
 PAPER_XI2, PAPER_XI1 = 80.0, 74.0
 
@@ -173,7 +174,8 @@ def paper_claims(runs: dict) -> list[dict]:
     add("A1: lambda_min(c L^S + K - eps/2 I) = 326.8 >= Mbar xi1 / 2 = 325.6",
         "326.8 >= 325.6", f"{lam_min:.4f} >= {rhs:.4f}: {lam_min >= rhs}",
         bool(abs(lam_min - 326.8) < 0.05 and lam_min >= rhs),
-        "with the paper's Mbar = 8.8; a computed Mbar is issue 3's `armsync design`")
+        "with the paper's Mbar = 8.8; with all six agents pinned (K = 335 I) it would be "
+        f"{_all_pinned_a1(spec, sym):.4f}; computed bounds: `armsync design paper-fig4`")
 
     for name, claim, printed in (
         ("paper-fig4", "Fig. 4: all errors <= 0.03 after the transient (l = 5)", "<= 0.03"),
@@ -205,6 +207,13 @@ def paper_claims(runs: dict) -> list[dict]:
     add("intermittent control transmits x_d less often than law (28)",
         "greatly reduces transmission", f"{f4:.3f} of the time vs {fc:.3f}", f4 < fc)
     return claims
+
+
+def _all_pinned_a1(spec, sym) -> float:
+    """(A1)'s left side if every agent were pinned at the largest k: the printed 326.8."""
+    n = len(spec.k)
+    return float(np.linalg.eigvalsh(spec.c * sym + np.max(spec.k) * np.eye(n)
+                                    - PAPER_EPS / 2 * np.eye(n))[0])
 
 
 def _fmt(v):

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync import _jax  # noqa: F401
+from armsync._linalg import sincos
 from armsync.errors import RobotError
 
 TASK_SPACES = ("position", "pose")
@@ -240,8 +241,7 @@ class PlanarArm(eqx.Module):
         for a in range(1, n):
             phi.append(phi[-1] + q[a])
             dphi.append(dphi[-1] + dq[a])
-        c = [jnp.cos(p) for p in phi]
-        s = [jnp.sin(p) for p in phi]
+        s, c = zip(*(sincos(p) for p in phi), strict=True)
         gram = self._gram_entries()
         inert = self.inertias
         # H[a][b] (symmetric) and centrifugal force in absolute angles.
