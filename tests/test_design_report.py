@@ -22,8 +22,14 @@ def fig4_report():
 def test_printed_figures_recomputed_with_verdicts(fig4_report):
     rows = {r["figure"]: r for r in fig4_report["printed_figures"]}
     assert set(rows) == set(PAPER)
-    for key in ("xi2_min", "xi1_low", "lambda_min", "a1_rhs"):
+    for key in ("xi1_low", "lambda_min"):
         assert rows[key]["verdict"] == "holds", key
+    # The paper's arithmetic holds with its own bounds but not with the computed ones
+    # (Mlow 0.140 < 0.15, Jbar 2.978 > 2.8, Mbar 8.866 > 8.8).
+    for key in ("xi2_min", "a1_rhs"):
+        assert rows[key]["printed bounds holds"] and not rows[key]["computed bounds holds"]
+        assert rows[key]["verdict"].startswith("holds with the printed bounds, not")
+    assert rows["xi2_min"]["computed bounds"] == pytest.approx(87.28, abs=0.01)
     a1 = rows["a1_lhs"]
     assert a1["verdict"] == "does not hold"
     assert a1["printed bounds"] == pytest.approx(10.903275, abs=1e-5)

@@ -250,6 +250,10 @@ def _printed_figures(scenario, eps, printed: ModelBounds | None, computed: Model
             row[f"{label} holds"] = v is not None and abs(v - value) <= unit + 1e-12
         held = row.get("printed bounds holds", row.get("computed bounds holds"))
         row["verdict"] = "holds" if held else "does not hold"
+        if "printed bounds holds" in row and "computed bounds holds" in row and (
+                row["printed bounds holds"] != row["computed bounds holds"]):
+            row["verdict"] = ("holds with the printed bounds, not with the computed ones"
+                              if held else "holds only with the computed bounds")
         if key == "a1_lhs" and not held:
             row["note"] = _a1_explanation(scenario, eps, value)
         rows.append(row)
