@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from armsync._linalg import det_small, solve_small
+from armsync._fastmath import det_small, solve_small
 from armsync.robots.planar import PlanarArm
 from armsync.schedule import RandomAperiodic, work_indicator
 
@@ -61,7 +61,7 @@ def test_work_indicator_paths_agree():
 
 def test_sincos_matches_numpy():
     """fdlibm-style sin/cos of the hot path: 2.3e-16 absolute up to |x| = 1e5."""
-    from armsync._linalg import sincos
+    from armsync._fastmath import sincos
 
     rng = np.random.default_rng(7)
     for bound in (np.pi, 100.0, 1e5):
@@ -73,7 +73,7 @@ def test_sincos_matches_numpy():
 
 
 def test_small_sum_equals_sum():
-    from armsync._linalg import small_sum
+    from armsync._fastmath import small_sum
 
     x = jnp.asarray(np.random.default_rng(3).normal(size=(4, 3, 5)))
     for axis in (0, 1, 2, -1):

@@ -29,7 +29,7 @@ import numpy as np
 import optimistix as optx
 
 from armsync import _jax  # noqa: F401
-from armsync._linalg import det_small, small_sum, solve_small
+from armsync._fastmath import det_small, small_sum, solve_small
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.errors import SimulationError
 from armsync.result import Result, Status

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync import _jax  # noqa: F401
-from armsync._linalg import small_sum, solve_small
+from armsync._fastmath import small_sum, solve_small
 from armsync.errors import SimulationError
 
 INVERSES = ("exact", "damped")

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync import _jax  # noqa: F401
-from armsync._linalg import sincos
+from armsync._fastmath import sincos
 from armsync.errors import RobotError
 
 TASK_SPACES = ("position", "pose")

@@ -1,4 +1,4 @@
-"""Closed-form solves and determinants of the small matrices of the hot path.
+"""Arithmetic of the hot path: closed-form small solves and determinants, sin/cos, short sums.
 
 The per-agent systems are 2x2 or 3x3 (M_i, J_i, J_i J_i^T). Batched LAPACK calls
 (``jnp.linalg.solve``/``det``) cost more in dispatch than in arithmetic at these sizes on the
