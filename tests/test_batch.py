@@ -147,3 +147,20 @@ def test_cli_batch(tmp_path, capsys):
     table = pd.read_parquet(out / "runs.parquet")
     assert table["control.k"].tolist() == [100.0, 335.0]
     assert main(["batch", "paper-fig4", "--out", str(out)]) == 2  # no --vary
+
+
+def test_error_norm_from_toml_reaches_the_solver():
+    sc = load_scenario("paper-fig4")
+    raw = dict(sc.raw)
+    raw["solver"] = {"error_norm": "max"}
+    from armsync.scenario import scenario_from_dict
+
+    s2 = scenario_from_dict(raw)
+    assert s2.solver.error_norm == "max"
+    short_ = dataclasses.replace(s2.with_inverse("damped"), t_span=(0.0, 0.2), settle_time=0.0)
+    rms = run_scenario(dataclasses.replace(short_, solver=dataclasses.replace(
+        short_.solver, error_norm="rms")))
+    mx = run_scenario(short_)
+    # the max norm is the stricter one: at least as many steps
+    assert mx.stats["num_steps"] >= rms.stats["num_steps"]
+    assert mx.solver["error_norm"] == "max"

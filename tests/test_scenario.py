@@ -378,6 +378,7 @@ ZERO_4 = [[0.0] * 4 for _ in range(4)]
 BAD = [
     ("unknown-top-level-key", [("colour", "red")], "scenario.colour", "unknown field"),
     ("unknown-key-in-control", [("control.lamda", 37)], "control.lamda", "allowed"),
+    ("solver-error-norm", [("solver", {"error_norm": "l1"})], "solver.error_norm", "rms"),
     ("design-eps-negative", [("design", {"eps": -1})], "design.eps", "> 0"),
     ("design-unknown-key", [("design", {"epsilon": 1})], "design.epsilon", "unknown"),
     ("design-printed-bound-zero", [("design", {"printed_bounds": {"Mbar": 1, "Mlow": 0,

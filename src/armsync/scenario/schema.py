@@ -22,7 +22,7 @@ from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
 from armsync.robots.planar import TASK_SPACES, PlanarArm
 from armsync.schedule import AlwaysOn, Schedule, schedule_from_dict
-from armsync.simulate import SOLVERS, SolverOptions
+from armsync.simulate import ERROR_NORMS, SOLVERS, SolverOptions
 
 LAWS = ("intermittent", "continuous")
 BUILTIN_PACKAGE = "armsync.scenario.builtin"
@@ -36,7 +36,7 @@ _GRAPH_KEYS = {"edges", "adjacency", "laplacian"}
 _DESIRED_KEYS = {"x", "params"}
 _CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "damping"}
 _SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshold",
-                "speed_limit"}
+                "speed_limit", "error_norm"}
 _SIMULATION_KEYS = {"t0", "t1"}
 _OUTPUT_KEYS = {"save_dt", "settle_time", "csv"}
 _DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
@@ -504,6 +504,11 @@ def _solver(data, inverse: str) -> SolverOptions:
             raise ScenarioError(f"solver.max_steps = {ms!r}: expected a positive integer")
         kwargs["max_steps"] = ms
     kwargs["speed_limit"] = _number(s, "speed_limit", "solver", default=defaults.speed_limit, gt=0)
+    norm = s.get("error_norm", defaults.error_norm)
+    if norm not in ERROR_NORMS:
+        raise ScenarioError(f"solver.error_norm = {norm!r}: expected one of "
+                            f"{', '.join(ERROR_NORMS)}")
+    kwargs["error_norm"] = norm
     # The singular watch guards the exact inverse; the damped inverse is bounded through
     # singular configurations, so it is off there unless the file asks for it.
     th = _number(s, "singular_threshold", "solver", default=_default_threshold(inverse) or 0.0,

@@ -312,8 +312,7 @@ def effective_raw(scenario: Scenario) -> dict:
     output = dict(raw.get("output", {}))
     output.update(save_dt=float(scenario.save_dt), settle_time=float(scenario.settle_time))
     raw["output"] = output
-    solver = {k: v for k, v in dataclasses.asdict(scenario.solver).items()
-              if v is not None and k != "error_norm"}
+    solver = {k: v for k, v in dataclasses.asdict(scenario.solver).items() if v is not None}
     solver["singular_threshold"] = scenario.solver.singular_threshold or 0.0
     raw["solver"] = solver
     return raw
