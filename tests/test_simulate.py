@@ -248,3 +248,39 @@ def test_desired_trajectory_from_a_python_callable():
                      solver=scenario.solver, save_dt=scenario.save_dt)
     assert by_fn.status.ok
     np.testing.assert_allclose(by_fn.x, by_expr.x, rtol=0, atol=1e-12)
+
+
+# A random start of benchmarks/B2 (run 868 of seed 0) where the closed loop accelerates at
+# 8e5 rad/s^2 at t0: diffrax's first trial step (0.01 s) overflows, and before the NaN-safe
+# error norm every later step was rejected at t = 0 until the budget was spent.
+OVERFLOWING_START = [[-1.0067082606269682, 2.3247403024043907],
+                     [-2.495006889567297, 0.965389650616947],
+                     [1.63398862147654, 0.2948964733731727],
+                     [0.49637658577833177, 2.992997923879649],
+                     [0.5994297383732614, -0.3374993874929646],
+                     [2.179435230395767, -1.9144108320750084]]
+
+
+def test_a_first_step_that_overflows_is_shrunk_not_stuck():
+    data = copy.deepcopy(load_scenario("paper-continuous").raw)
+    data["control"].pop("pin_count")
+    data["control"]["pinned"] = [1, 2, 3, 4, 5, 6]
+    data["control"]["inverse"] = "damped"
+    for agent, q0 in zip(data["agents"], OVERFLOWING_START, strict=True):
+        agent["q0"] = q0
+    data["simulation"]["t1"] = 0.05
+    data["output"]["settle_time"] = 0.0
+    scenario = replace_solver(scenario_from_dict(data), rtol=1e-9, atol=1e-11, max_steps=5000)
+    result = run_scenario(scenario)
+    assert result.status.code == "ok", result.status
+    assert result.stats["num_steps"] < 1000
+
+
+def test_error_norm_reads_nan_as_infinite():
+    import optimistix as optx
+
+    from armsync.simulate import _nan_is_inf
+
+    norm = _nan_is_inf(optx.rms_norm)
+    assert float(norm(jnp.array([1.0, np.nan]))) == np.inf
+    assert float(norm(jnp.array([3.0, 4.0]))) == pytest.approx(np.sqrt(12.5))

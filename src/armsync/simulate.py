@@ -192,6 +192,25 @@ def _flat_field(t, v, args):
     return _flatten(vector_field(t, _unflatten(v, n, d), args))
 
 
+def _nan_is_inf(norm):
+    """The error norm, with NaN read as infinitely large.
+
+    A trial step that overflows gives y_error = inf and y1 = inf, and diffrax's PID
+    controller scales the error by atol + rtol |y1|: inf / inf = NaN, the next step size is
+    NaN, and the solve rejects every later step without moving (diffrax 0.7.2). An infinite
+    norm instead shrinks the step by the controller's factormin. This happens at t0 when
+    dt0 is None: diffrax then starts with 0.01 s, because its initial-step estimate is
+    skipped for the wrapped terms it integrates, and 0.01 s overflows a stiff closed loop
+    (benchmarks/B2, a random start with 8e5 rad/s^2 at t0: 2,000,000 rejected steps).
+    """
+
+    def finite(x):
+        n = norm(x)
+        return jnp.where(jnp.isnan(n), jnp.inf, n)
+
+    return finite
+
+
 @functools.lru_cache(maxsize=32)
 def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     """A jitted solve for one solver configuration; JAX re-traces only on new shapes."""
@@ -218,7 +237,7 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
 
     def solve(args: _Args, y0, ts, jump_ts):
-        norm = optx.max_norm if options.error_norm == "max" else optx.rms_norm
+        norm = _nan_is_inf(optx.max_norm if options.error_norm == "max" else optx.rms_norm)
         controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol, norm=norm)
         if has_jumps:
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
