@@ -242,3 +242,20 @@ def test_unknown_option_value_is_an_argparse_error(files, tmp_path):
     with pytest.raises(SystemExit) as exc, redirect_stderr(io.StringIO()):
         main(["run", str(files["short"]), "--out", str(tmp_path), "--inverse", "bogus"])
     assert exc.value.code == EXIT_BAD_INPUT
+
+
+def test_run_metrics_only_keeps_the_metrics_and_drops_the_trajectory(files, tmp_path):
+    full, reduced = tmp_path / "full", tmp_path / "metrics"
+    assert call("run", files["short"], "--out", full, "--quiet")[0] == 0
+    code, stdout, _ = call("run", files["short"], "--out", reduced, "--save", "metrics",
+                           "--quiet")
+    assert code == 0, stdout
+    a, b = read_metrics(full), read_metrics(reduced)
+    for key in ("max_error_after_t0", "final_error", "rms_error", "control_effort",
+                "min_manipulability"):
+        assert b["overall"][key] == pytest.approx(a["overall"][key], rel=CROSS_FILE_RTOL)
+    with xr.open_dataset(reduced / "result.nc") as ds:
+        assert {"error", "effort", "manipulability", "work"} == set(ds.data_vars)
+    code, _, err = call("run", files["short"], "--out", tmp_path / "x", "--save", "metrics",
+                        "--csv", "--quiet")
+    assert code == 2 and "--csv needs the trajectory" in err

@@ -1,6 +1,7 @@
 """The closed loop against an independent implementation, invariants and failure handling."""
 
 import copy
+import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 import xarray as xr
 
 from armsync.control.pinning import PinningControl
+from armsync.errors import SimulationError
 from armsync.report.run_outputs import write_run
 from armsync.robots.planar import stack_arms
 from armsync.scenario import build_control, build_network, load_scenario, run_scenario
@@ -284,3 +286,30 @@ def test_error_norm_reads_nan_as_infinite():
     norm = _nan_is_inf(optx.rms_norm)
     assert float(norm(jnp.array([1.0, np.nan]))) == np.inf
     assert float(norm(jnp.array([3.0, 4.0]))) == pytest.approx(np.sqrt(12.5))
+
+
+@pytest.mark.parametrize("name, inverse", [("paper-fig4", "exact"), ("paper-fig5", "damped")])
+def test_metrics_only_run_gives_the_metrics_of_the_full_run(name, inverse):
+    """fig4 exact stops singular between two saved instants (the stop state is appended);
+    fig5 damped crosses switches. Same solve, so the figures agree to round-off."""
+    from armsync.metrics import compute_metrics
+
+    scenario = load_scenario(name).with_inverse(inverse)
+    if inverse == "damped":
+        scenario = dataclasses.replace(scenario, t_span=(0.0, 3.0), settle_time=1.5)
+    full = run_scenario(scenario)
+    reduced = run_scenario(dataclasses.replace(scenario, save="metrics"))
+    assert reduced.q is None and reduced.x is None and not reduced.has_trajectory
+    np.testing.assert_array_equal(reduced.t, full.t)
+    np.testing.assert_allclose(reduced.error, full.error, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(reduced.work, full.work)
+    assert reduced.status == full.status
+    a = compute_metrics(full, settle_time=scenario.settle_time)
+    b = compute_metrics(reduced, settle_time=scenario.settle_time)
+    for key, value in a["overall"].items():
+        if value is None:
+            assert b["overall"][key] is None
+        else:
+            assert b["overall"][key] == pytest.approx(value, rel=1e-12, abs=1e-13), key
+    with pytest.raises(SimulationError, match="needs the trajectory"):
+        reduced.save_csv("unused.csv")

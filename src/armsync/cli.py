@@ -42,6 +42,9 @@ def _parser():
     run.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument("--csv", action="store_true", help="also write result.csv (long format)")
+    run.add_argument("--save", choices=("trajectory", "metrics"),
+                     help="override output.save: metrics keeps only the per-agent error, "
+                          "|det J| and effort (for large networks)")
     run.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
     run.add_argument("--settle-time", type=float, help="override output.settle_time (T0) [s]")
     run.add_argument("--progress", action="store_true",
@@ -116,6 +119,11 @@ def _cmd_run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.inverse:
         scenario = scenario.with_inverse(args.inverse)
+    if args.save:
+        scenario = dataclasses.replace(scenario, save=args.save)
+    if scenario.save == "metrics" and (args.csv or scenario.csv):
+        raise ArmsyncError("--csv needs the trajectory; this run saves metrics only "
+                           "(--save metrics or output.save)")
     settle = scenario.settle_time if args.settle_time is None else args.settle_time
     t0, t1 = scenario.t_span
     if not t0 <= settle <= t1:

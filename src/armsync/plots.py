@@ -44,7 +44,7 @@ def _save(fig: Figure, path) -> Path:
 
 
 def _labels(result: Result, labels) -> list[str]:
-    n = result.x.shape[1]
+    n = result.n_agents
     if labels is None:
         return [f"robot {i + 1}" for i in range(n)]
     labels = list(labels)
@@ -107,13 +107,14 @@ def _draw_errors(ax, result: Result, *, log: bool, labels=None) -> None:
         _log_axis(ax, result.error)
     ax.set(xlabel="t [s]", ylabel=ERROR_LABEL, xlim=(result.t_span[0], result.t_span[1]))
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", ncols=2 if result.x.shape[1] > 4 else 1)
+    ax.legend(fontsize="small", ncols=2 if result.n_agents > 4 else 1)
 
 
 def plot_paths(result: Result, path, *, title=None, labels=None) -> Path:
     """Task-space paths (coordinates 1 and 2) of every agent and the desired path x_d
     (thick dashed black), starts as circles, ends as squares (Figure 3). An early stop puts
     the status in the title and a red 'x' at each agent's last point."""
+    result._need_trajectory("plot_paths")
     if result.x.shape[-1] < 2:
         raise ValueError(f"plot_paths needs m >= 2 task coordinates, got m = {result.x.shape[-1]}.")
     fig, (ax,) = _figure(figsize=(6.4, 5.6))

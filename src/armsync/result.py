@@ -50,16 +50,12 @@ class Result:
         t_span: the requested (t0, t1).
         work_fraction: fraction of [t0, t1] in work time (from the schedule, exact).
         solver, stats, timings, metadata: what produced the run.
+        tracking_error: (T, N) ||x_i - x_d|| when the run saved metrics only
+            (``save="metrics"``); q, dq, x, xd, u and coupling are then None.
     """
 
     t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
     effort: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    u: np.ndarray
-    coupling: np.ndarray
     manipulability: np.ndarray
     work: np.ndarray
     status: Status
@@ -69,40 +65,64 @@ class Result:
     stats: dict
     timings: dict
     metadata: dict
+    q: np.ndarray | None = None
+    dq: np.ndarray | None = None
+    x: np.ndarray | None = None
+    xd: np.ndarray | None = None
+    u: np.ndarray | None = None
+    coupling: np.ndarray | None = None
+    tracking_error: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.x is None and self.tracking_error is None:
+            raise ValueError("Result needs the trajectory (x, xd, ...) or tracking_error")
+
+    @property
+    def has_trajectory(self) -> bool:
+        """False for a metrics-only run (``save="metrics"``)."""
+        return self.x is not None
 
     @property
     def error(self) -> np.ndarray:
         """(T, N) tracking error norms ||x_i - x_d|| [m]."""
+        if self.x is None:
+            return self.tracking_error
         return np.linalg.norm(self.x - self.xd[:, None, :], axis=-1)
 
     @property
     def n_agents(self) -> int:
-        return self.q.shape[1]
+        return self.manipulability.shape[1]
+
+    def _need_trajectory(self, what: str):
+        if self.x is None:
+            from armsync.errors import SimulationError
+
+            raise SimulationError(f"{what} needs the trajectory; this run saved metrics only "
+                                  "(save = \"metrics\"); rerun with save = \"trajectory\"")
 
     def to_xarray(self):
         import xarray as xr
 
-        n_agents, n_dof = self.q.shape[1:]
-        m = self.x.shape[-1]
-        coords = dict(
-            time=self.t,
-            agent=np.arange(1, n_agents + 1),
-            joint=np.arange(1, n_dof + 1),
-            task=np.arange(1, m + 1),
-        )
         tna = ("time", "agent")
+        coords = dict(time=self.t, agent=np.arange(1, self.n_agents + 1))
         data = dict(
-            q=(("time", "agent", "joint"), self.q, {"units": "rad"}),
-            dq=(("time", "agent", "joint"), self.dq, {"units": "rad/s"}),
-            x=(("time", "agent", "task"), self.x, {"units": "m"}),
-            xd=(("time", "task"), self.xd, {"units": "m"}),
             error=(tna, self.error, {"units": "m", "long_name": "||x_i - x_d||"}),
-            u=(("time", "agent", "joint"), self.u, {"units": "N m"}),
-            coupling=(("time", "agent", "joint"), self.coupling, {"units": "N m"}),
             effort=(tna, self.effort, {"long_name": "int |u_i|^2 dt"}),
             manipulability=(tna, self.manipulability, {"long_name": "|det J_i|"}),
             work=(("time",), self.work.astype(np.int8), {"long_name": "1 in work time"}),
         )
+        if self.has_trajectory:
+            coords.update(joint=np.arange(1, self.q.shape[-1] + 1),
+                          task=np.arange(1, self.x.shape[-1] + 1))
+            tnj = ("time", "agent", "joint")
+            data.update(
+                q=(tnj, self.q, {"units": "rad"}),
+                dq=(tnj, self.dq, {"units": "rad/s"}),
+                x=(("time", "agent", "task"), self.x, {"units": "m"}),
+                xd=(("time", "task"), self.xd, {"units": "m"}),
+                u=(tnj, self.u, {"units": "N m"}),
+                coupling=(tnj, self.coupling, {"units": "N m"}),
+            )
         attrs = dict(
             status=self.status.code,
             status_message=self.status.message,
@@ -125,6 +145,7 @@ class Result:
 
     def save_csv(self, path) -> Path:
         """Long format, one row per (time, agent): t, agent, x_1..x_m, xd_1..xd_m, error."""
+        self._need_trajectory("save_csv")
         m = self.x.shape[-1]
         err = self.error
 

@@ -43,6 +43,10 @@ SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
 }
 
 
+# "trajectory": states and signals on the save grid; "metrics": only what the metrics need
+# (per-agent error, |det J|, effort on the save grid), 3 floats per agent and instant.
+SAVE_MODES = ("trajectory", "metrics")
+
 # "rms": diffrax's default RMS norm of the scaled error; "max": the largest component, for
 # systems that stack independent runs (an RMS would average one run's error away).
 ERROR_NORMS = ("rms", "max")
@@ -192,6 +196,15 @@ def _flat_field(t, v, args):
     return _flatten(vector_field(t, _unflatten(v, n, d), args))
 
 
+def metric_signals(t, y, args: _Args):
+    """(||x_i - x_d||, |det J_i|, E_i) of every agent at (t, flat y): what
+    :func:`armsync.metrics.compute_metrics` reads, without the torques and joint states."""
+    q, _, effort = _unflatten(y, *args.network.arms.link_lengths.shape)
+    x = jax.vmap(lambda arm, qi: arm.position(qi))(args.network.arms, q)
+    err = jnp.sqrt(small_sum((x - args.desired.position(t)) ** 2, axis=-1))
+    return err, jnp.abs(_jacobian_measures(args.network.arms, q)), effort
+
+
 def _nan_is_inf(norm):
     """The error norm, with NaN read as infinitely large.
 
@@ -212,8 +225,13 @@ def _nan_is_inf(norm):
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
-    """A jitted solve for one solver configuration; JAX re-traces only on new shapes."""
+def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool,
+                     save: str = "trajectory"):
+    """A jitted solve for one solver configuration; JAX re-traces only on new shapes.
+
+    Returns (saved instants, saved values, t_final, (q, dq, effort) at t_final with a leading
+    axis of 1, result code, stats); the saved values are the state (q, dq, effort) or, with ``save="metrics"``, the
+    tuple of :func:`metric_signals`."""
     solver = SOLVERS[options.method]()
     threshold = options.singular_threshold or 0.0
 
@@ -236,6 +254,11 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
     event = diffrax.Event(margin, root_finder=optx.Bisection(rtol=1e-10, atol=1e-10))
     meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
 
+    def on_grid(ts):
+        if save == "metrics":
+            return diffrax.SubSaveAt(ts=ts, fn=metric_signals)
+        return diffrax.SubSaveAt(ts=ts)
+
     def solve(args: _Args, y0, ts, jump_ts):
         norm = _nan_is_inf(optx.max_norm if options.error_norm == "max" else optx.rms_norm)
         controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol, norm=norm)
@@ -250,7 +273,7 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
             options.dt0,
             _flatten(y0),
             args,
-            saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
+            saveat=diffrax.SaveAt(subs=[on_grid(ts), diffrax.SubSaveAt(t1=True)]),
             stepsize_controller=controller,
             event=event,
             max_steps=options.max_steps,
@@ -258,7 +281,9 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool):
             progress_meter=meter,
         )
         (ts_saved, t_final), (ys_saved, y_final) = sol.ts, sol.ys
-        return (ts_saved, _unflatten(ys_saved, *shape), t_final[0],
+        if save == "trajectory":
+            ys_saved = _unflatten(ys_saved, *shape)
+        return (ts_saved, ys_saved, t_final[0],
                 _unflatten(y_final, *shape), sol.result._value, sol.stats)
 
     return jax.jit(solve)
@@ -294,6 +319,7 @@ def simulate(
     dq0,
     solver: SolverOptions = SolverOptions(),
     save_dt: float = 0.01,
+    save: str = "trajectory",
     progress: bool = False,
     metadata: dict | None = None,
 ) -> Result:
@@ -308,6 +334,10 @@ def simulate(
         q0, dq0: (N, n) initial joint angles [rad] and speeds [rad/s].
         solver: integration options.
         save_dt: interval of the saved time series [s]; switching instants are not added.
+        save: ``"trajectory"`` (states, positions, torques) or ``"metrics"``: only the
+            per-agent error, |det J| and effort on the save grid, 3 floats per agent and
+            instant instead of about 15, for networks too large to keep their trajectory.
+            :func:`armsync.metrics.compute_metrics` gives the same figures from either.
         progress: show a progress bar.
         metadata: carried into the result (scenario name, source...).
 
@@ -320,6 +350,8 @@ def simulate(
         raise SimulationError(f"t_span = {t_span!r}: expected finite t0 < t1")
     if not (np.isfinite(save_dt) and save_dt > 0):
         raise SimulationError(f"save_dt = {save_dt!r}: expected a number > 0")
+    if save not in SAVE_MODES:
+        raise SimulationError(f"save = {save!r}: expected one of {', '.join(SAVE_MODES)}")
     n_agents = network.n_agents
     n_dof = network.arms.link_lengths.shape[-1]
     q0 = np.asarray(q0, dtype=float)
@@ -346,7 +378,7 @@ def simulate(
             "choose another initial configuration"
         )
 
-    solve = _compiled_solver(solver, jumps.size > 0, progress)
+    solve = _compiled_solver(solver, jumps.size > 0, progress, save)
     jump_ts = jnp.asarray(jumps) if jumps.size else None
     start = time.perf_counter()
     compiled = solve.lower(args, y0, ts, jump_ts).compile()
@@ -365,36 +397,54 @@ def simulate(
     y_out = jax.tree_util.tree_map(lambda a: np.asarray(a)[keep], ys_saved)
     if t_out.size == 0 or t_out[-1] < t_end:
         t_out = np.append(t_out, t_end)
+        last = (y_final if save == "trajectory" else
+                _compiled_metric_signals()(args, t_final, _flatten([a[0] for a in y_final])))
         y_out = jax.tree_util.tree_map(
-            lambda a, b: np.concatenate([a, np.asarray(b)]), y_out, y_final
-        )
+            lambda a, b: np.concatenate([a, np.asarray(b)[None] if save == "metrics" else b]),
+            y_out, last)
 
     start = time.perf_counter()
-    sig = jax.device_get(_compiled_signals()(args, jnp.asarray(t_out), y_out))
+    if save == "trajectory":
+        sig = jax.device_get(_compiled_signals()(args, jnp.asarray(t_out), y_out))
+        manip, effort = np.asarray(sig["manip"]), y_out[2]
+        work = np.asarray(sig["work"]).astype(bool)
+        series = dict(q=y_out[0], dq=y_out[1], x=np.asarray(sig["x"]),
+                      xd=np.asarray(sig["xd"]), u=np.asarray(sig["u"]),
+                      coupling=np.asarray(sig["coupling"]))
+        dq_end = np.asarray(y_out[1])[-1]
+    else:
+        err, manip, effort = y_out
+        work = np.asarray(_compiled_work()(jnp.asarray(t_out), args.starts, args.ends)) > 0.5
+        series = dict(tracking_error=err)
+        dq_end = np.asarray(y_final[1])[0]
     signals_s = time.perf_counter() - start
-    status = _status(int(code), t_end, np.asarray(sig["manip"])[-1], np.asarray(y_out[1])[-1],
-                     solver, control.inverse)
+    status = _status(int(code), t_end, manip[-1], dq_end, solver, control.inverse)
     stats = {k: int(np.asarray(v)) for k, v in stats.items() if np.asarray(v).ndim == 0}
     timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s)
     return Result(
         t=t_out,
-        q=y_out[0],
-        dq=y_out[1],
-        effort=y_out[2],
-        x=np.asarray(sig["x"]),
-        xd=np.asarray(sig["xd"]),
-        u=np.asarray(sig["u"]),
-        coupling=np.asarray(sig["coupling"]),
-        manipulability=np.asarray(sig["manip"]),
-        work=np.asarray(sig["work"]).astype(bool),
+        effort=effort,
+        manipulability=manip,
+        work=work,
         status=status,
         t_span=(t0, t1),
         work_fraction=float(schedule.work_fraction(t0, t1)),
         solver=dataclasses.asdict(solver),
         stats=stats,
         timings=timings,
-        metadata=dict(metadata or {}),
+        metadata=dict(metadata or {}, save=save),
+        **series,
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_metric_signals():
+    return jax.jit(lambda args, t, y: metric_signals(t, y, args))
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_work():
+    return jax.jit(jax.vmap(work_indicator, in_axes=(0, None, None)))
 
 
 def status_from_code(code: int, t_end: float, q_end, dq_end, arms,

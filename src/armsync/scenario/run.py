@@ -55,6 +55,7 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         dq0=scenario.dq0,
         solver=scenario.solver,
         save_dt=scenario.save_dt,
+        save=scenario.save,
         progress=progress,
         metadata=metadata,
     )

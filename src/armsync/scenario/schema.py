@@ -22,7 +22,7 @@ from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
 from armsync.robots.planar import TASK_SPACES, PlanarArm
 from armsync.schedule import AlwaysOn, Schedule, schedule_from_dict
-from armsync.simulate import ERROR_NORMS, SOLVERS, SolverOptions
+from armsync.simulate import ERROR_NORMS, SAVE_MODES, SOLVERS, SolverOptions
 
 LAWS = ("intermittent", "continuous")
 BUILTIN_PACKAGE = "armsync.scenario.builtin"
@@ -38,7 +38,7 @@ _CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "d
 _SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshold",
                 "speed_limit", "error_norm"}
 _SIMULATION_KEYS = {"t0", "t1"}
-_OUTPUT_KEYS = {"save_dt", "settle_time", "csv"}
+_OUTPUT_KEYS = {"save_dt", "settle_time", "csv", "save"}
 _DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
 _PRINTED_BOUNDS_KEYS = {"Mbar", "Mlow", "Jbar", "delta"}
 PRINTED_FIGURES = {
@@ -106,6 +106,7 @@ class Scenario:
     source: str
     raw: dict
     design: DesignSpec = DesignSpec()
+    save: str = "trajectory"
 
     @property
     def n_agents(self) -> int:
@@ -270,6 +271,12 @@ def _build(data: dict, source_name: str) -> Scenario:
     csv_flag = out.get("csv", False)
     if not isinstance(csv_flag, bool):
         raise ScenarioError(f"output.csv = {csv_flag!r}: expected true or false")
+    save = out.get("save", "trajectory")
+    if save not in SAVE_MODES:
+        raise ScenarioError(f"output.save = {save!r}: expected one of {', '.join(SAVE_MODES)}")
+    if save == "metrics" and csv_flag:
+        raise ScenarioError('output.csv = true needs the trajectory; output.save = "metrics" '
+                            "keeps only the errors")
 
     design = _design(data)
     _check_initial_jacobians(arms, q0, solver, control.inverse)
@@ -277,7 +284,7 @@ def _build(data: dict, source_name: str) -> Scenario:
         name=name, description=description, robot_names=robot_names, arms=tuple(arms),
         q0=q0, dq0=dq0, graph=graph, desired=desired, schedule=schedule, control=control,
         solver=solver, t_span=(t0, t1), save_dt=save_dt, settle_time=settle, csv=csv_flag,
-        source=source_name, raw=data, design=design,
+        source=source_name, raw=data, design=design, save=save,
     )
 
 
