@@ -164,3 +164,29 @@ def test_error_norm_from_toml_reaches_the_solver():
     # the max norm is the stricter one: at least as many steps
     assert mx.stats["num_steps"] >= rms.stats["num_steps"]
     assert mx.solver["error_norm"] == "max"
+
+
+@pytest.mark.parametrize("mode", ["vmap", "stack"])
+def test_metrics_only_batch_gives_the_metrics_of_the_states(mode):
+    """Sweeps save only the error, |det J| and effort; their rows must equal those computed
+    from the saved joint angles. The first member stops singular (exact inverse, c = 8) in
+    vmap mode, so the masking of unreached instants is covered too."""
+    from armsync.sweep.run import chunk_metrics
+
+    sc = short("paper-fig4", t1=0.74)
+    params = np.broadcast_to(np.asarray(sc.desired.params), (2, *np.shape(sc.desired.params)))
+    if mode == "vmap":
+        var = Variation(c=np.array([8.0, 0.0]), desired_params=params.copy())
+    else:
+        var = Variation(q0=sc.q0[None] + np.array([0.0, 0.02])[:, None, None],
+                        desired_params=params.copy())
+    full = batch(sc, var, mode=mode)
+    reduced = batch(sc, var, mode=mode, save="metrics")
+    assert reduced.q is None and reduced.error.shape == reduced.effort.shape
+    a, b = chunk_metrics(sc, full, var), chunk_metrics(sc, reduced, var)
+    assert list(a) == list(b)
+    for key in a:
+        if a[key].dtype.kind == "f":
+            np.testing.assert_allclose(b[key], a[key], rtol=1e-12, atol=1e-13, err_msg=key)
+        else:
+            np.testing.assert_array_equal(b[key], a[key], err_msg=key)

@@ -29,6 +29,7 @@ from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.errors import SimulationError
 from armsync.schedule import Schedule
 from armsync.simulate import (
+    SAVE_MODES,
     Network,
     SolverOptions,
     _Args,
@@ -82,25 +83,29 @@ class Variation:
 
 @dataclasses.dataclass(frozen=True)
 class BatchResult:
-    """Saved states (on the coarse grid ``t``) and the outcome of every run.
+    """Saved values (on the coarse grid ``t``) and the outcome of every run.
 
     Attributes:
         t: (T,) saved instants, shared by all runs.
-        q, dq: (B, T, N, n); effort: (B, T, N). Instants after a run stopped are NaN.
+        q, dq: (B, T, N, n) (None with ``save="metrics"``); effort: (B, T, N).
+        error, manipulability: (B, T, N) ||x_i - x_d|| and |det J_i| with
+            ``save="metrics"`` (None otherwise). Instants after a run stopped are NaN.
         t_end: (B,) where each run stopped; status: list of Status, one per run.
         num_steps: (B,) accepted + rejected steps of each run.
         timings: compile_s, run_s (whole batch), per_run_s.
     """
 
     t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
+    q: np.ndarray | None
+    dq: np.ndarray | None
     effort: np.ndarray
     t_end: np.ndarray
     status: list
     num_steps: np.ndarray
     timings: dict
     mode: str
+    error: np.ndarray | None = None
+    manipulability: np.ndarray | None = None
 
 
 def simulate_batch(
@@ -116,17 +121,21 @@ def simulate_batch(
     solver: SolverOptions = SolverOptions(),
     save_dt: float = 0.01,
     mode: str = "vmap",
+    save: str = "trajectory",
 ) -> BatchResult:
     """Simulate B variants of one scenario in one compiled solve.
 
     ``q0``/``dq0`` are the shared initial conditions, used where ``variation`` does not set
     them. The shared ``schedule`` gives the work intervals unless ``variation`` sets
-    ``work_starts``/``work_ends``. Returns states on the ``save_dt`` grid only (metrics are
-    computed from them by :func:`armsync.sweep` or the caller); memory is B T N (2n + 1)
-    floats, so chunk large batches (``armsync.sweep.run_sweep`` does).
+    ``work_starts``/``work_ends``. Returns states on the ``save_dt`` grid (``save =
+    "trajectory"``, B T N (2n + 1) floats) or only the per-agent error, |det J| and effort
+    (``save="metrics"``, B T N 3 floats; what :func:`armsync.sweep.chunk_metrics` needs).
+    Chunk large batches (``armsync.sweep.run_sweep`` does).
     """
     if mode not in MODES:
         raise SimulationError(f"mode = {mode!r}: expected one of {', '.join(MODES)}")
+    if save not in SAVE_MODES:
+        raise SimulationError(f"save = {save!r}: expected one of {', '.join(SAVE_MODES)}")
     t0, t1 = (float(v) for v in t_span)
     if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
         raise SimulationError(f"t_span = {t_span!r}: expected finite t0 < t1")
@@ -156,17 +165,23 @@ def simulate_batch(
 
     if mode == "vmap":
         out, compile_s, run_s = _solve_vmap(network, control, desired, solver, ts, y0, kb,
-                                            lamb, cb, pb, sb, eb, det_sign, jumps)
+                                            lamb, cb, pb, sb, eb, det_sign, jumps, save)
     else:
         out, compile_s, run_s = _solve_stacked(network, control, desired, solver, ts, y0, kb,
-                                               lamb, cb, pb, sb, eb, det_sign, jumps)
-    t_saved, (q, dq, effort), t_end, code, steps, (q_end, dq_end) = out
+                                               lamb, cb, pb, sb, eb, det_sign, jumps, save)
+    t_saved, saved, t_end, code, steps, (q_end, dq_end) = out
     manip_end = np.abs(np.asarray(jax.vmap(lambda q: _jacobian_measures(network.arms, q))(
         jnp.asarray(q_end))))
     statuses = [_status(int(code[r]), float(t_end[r]), manip_end[r], dq_end[r], solver,
                         control.inverse) for r in range(b)]
-    return BatchResult(t=np.asarray(ts), q=q, dq=dq, effort=effort, t_end=t_end,
-                       status=statuses, num_steps=steps, mode=mode,
+    if save == "trajectory":
+        q, dq, effort = saved
+        series = dict(q=q, dq=dq, effort=effort)
+    else:
+        err, manip, effort = saved
+        series = dict(q=None, dq=None, effort=effort, error=err, manipulability=manip)
+    return BatchResult(t=np.asarray(ts), t_end=t_end, status=statuses, num_steps=steps,
+                       mode=mode, **series,
                        timings=dict(compile_s=compile_s, run_s=run_s, per_run_s=run_s / b))
 
 
@@ -212,9 +227,9 @@ def _run_args(network, control, desired, kb, lamb, cb, pb, sb, eb, det_sign):
 
 
 def _solve_vmap(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, sb, eb,
-                det_sign, jumps):
+                det_sign, jumps, save):
     args, axes = _run_args(network, control, desired, kb, lamb, cb, pb, sb, eb, det_sign)
-    solve = _compiled_solver(solver, jumps is not None, False)
+    solve = _compiled_solver(solver, jumps is not None, False, save)
     batched = jax.jit(jax.vmap(solve, in_axes=(axes, 0, None, None if jumps is None else 0)))
     jump_ts = None if jumps is None else jnp.asarray(jumps)
     start = time.perf_counter()
@@ -234,7 +249,7 @@ def _solve_vmap(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, sb,
 
 
 def _solve_stacked(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, sb, eb,
-                   det_sign, jumps):
+                   det_sign, jumps, save):
     """B runs as one network of B N agents (block-diagonal edges)."""
     b = kb.shape[0]
     n = network.n_agents
@@ -261,7 +276,7 @@ def _solve_stacked(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, 
                  ends=jnp.asarray(eb[0]), det_sign=jnp.asarray(det_sign.reshape(-1)))
     q0, dq0, e0 = (a.reshape(b * n, *a.shape[2:]) for a in y0)
     solve = _compiled_solver(dataclasses.replace(solver, error_norm="max"), jumps is not None,
-                             False)
+                             False, save)
     jump_ts = None if jumps is None else jnp.asarray(jumps[0])
     start = time.perf_counter()
     compiled = solve.lower(args, (q0, dq0, e0), ts, jump_ts).compile()
@@ -270,13 +285,11 @@ def _solve_stacked(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, 
     ts_saved, ys, t_final, y_final, code, stats = jax.block_until_ready(
         compiled(args, (q0, dq0, e0), ts, jump_ts))
     run_s = time.perf_counter() - start
-    q, dq, eff = (np.asarray(a) for a in ys)
-    t_len = q.shape[0]
-    q = np.moveaxis(q.reshape(t_len, b, n, -1), 1, 0)
-    dq = np.moveaxis(dq.reshape(t_len, b, n, -1), 1, 0)
-    eff = np.moveaxis(eff.reshape(t_len, b, n), 1, 0)
-    ts_b = np.broadcast_to(np.asarray(ts_saved), (b, t_len))
-    ys = _mask_unreached(ts_b, (q, dq, eff))
+    # (T, B N, ...) -> (B, T, N, ...)
+    ys = tuple(np.moveaxis(np.asarray(a).reshape(a.shape[0], b, n, *a.shape[2:]), 1, 0)
+               for a in ys)
+    ts_b = np.broadcast_to(np.asarray(ts_saved), (b, ys[0].shape[1]))
+    ys = _mask_unreached(ts_b, ys)
     steps = np.full(b, int(stats["num_steps"]))
     q_end = np.asarray(y_final[0]).reshape(b, n, -1)
     dq_end = np.asarray(y_final[1]).reshape(b, n, -1)

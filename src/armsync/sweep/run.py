@@ -183,22 +183,16 @@ def _agent(i, n, field):
 
 # --- metrics of a chunk --------------------------------------------------------------------
 def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, np.ndarray]:
-    """One value per run: errors after T0, final error, effort, min |det J|, status."""
-    arms = build_network(scenario).arms
-    desired = scenario.desired
-    t = jnp.asarray(batch.t)
+    """One value per run: errors after T0, final error, effort, min |det J|, status.
 
-    def per_run(q, params):
-        x = jax.vmap(lambda qt: jax.vmap(lambda arm, qi: arm.position(qi))(arms, qt))(q)
-        d = eqx.tree_at(lambda tr: tr.params, desired, params)
-        xd = jax.vmap(d.position)(t)
-        det = jax.vmap(lambda qt: jnp.abs(_jacobian_measures(arms, qt)))(q)
-        return jnp.linalg.norm(x - xd[:, None, :], axis=-1), det
-
-    err, det = jax.jit(jax.vmap(per_run))(jnp.nan_to_num(jnp.asarray(batch.q)),
-                                          jnp.asarray(variation.desired_params))
-    err, det = np.asarray(err), np.asarray(det)
-    reached = np.isfinite(batch.q).all(axis=(2, 3))  # (B, T)
+    From a batch saved with ``save="metrics"`` (what sweeps use) or, recomputing the errors
+    from the joint angles, with ``save="trajectory"``."""
+    if batch.error is not None:
+        err, det = np.asarray(batch.error), np.asarray(batch.manipulability)
+        reached = np.isfinite(err).all(axis=2)  # (B, T)
+    else:
+        err, det = _errors_from_states(scenario, batch, variation)
+        reached = np.isfinite(batch.q).all(axis=(2, 3))
     err = np.where(reached[..., None], err, np.nan)
     det = np.where(reached[..., None], det, np.nan)
     after = (batch.t >= scenario.settle_time)[None, :] & reached
@@ -223,6 +217,23 @@ def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, 
         rms_error_after_t0=np.where(has_after, rms_after, np.nan),
         final_error=final, control_effort=effort, min_manipulability=min_det,
     )
+
+
+def _errors_from_states(scenario: Scenario, batch, variation: Variation):
+    arms = build_network(scenario).arms
+    desired = scenario.desired
+    t = jnp.asarray(batch.t)
+
+    def per_run(q, params):
+        x = jax.vmap(lambda qt: jax.vmap(lambda arm, qi: arm.position(qi))(arms, qt))(q)
+        d = eqx.tree_at(lambda tr: tr.params, desired, params)
+        xd = jax.vmap(d.position)(t)
+        det = jax.vmap(lambda qt: jnp.abs(_jacobian_measures(arms, qt)))(q)
+        return jnp.linalg.norm(x - xd[:, None, :], axis=-1), det
+
+    err, det = jax.jit(jax.vmap(per_run))(jnp.nan_to_num(jnp.asarray(batch.q)),
+                                          jnp.asarray(variation.desired_params))
+    return np.asarray(err), np.asarray(det)
 
 
 class _quiet_nan:
@@ -339,7 +350,7 @@ def _run_chunk(job: dict, index: int, *, scenario: Scenario | None = None,
     batch = simulate_batch(build_network(scenario), build_control(scenario),
                            scenario.schedule, scenario.desired, scenario.t_span, variation,
                            q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver,
-                           save_dt=scenario.save_dt, mode=job["mode"])
+                           save_dt=scenario.save_dt, mode=job["mode"], save="metrics")
     metrics = chunk_metrics(scenario, batch, variation)
     import pandas as pd
 
