@@ -3,13 +3,21 @@
     python benchmarks/b3_scale.py --sizes 100 1000 10000 --horizon 10
 
 Both engines integrate the same network (the two paper arms alternating, mean in-degree 3,
-about N/6 agents pinned with the Fig. 4 gains, law (28), damped inverse; see
-benchmarks/baseline.py ``random_network_arrays``). armsync saves a decimated trajectory
-(every 0.1 s) so memory stays small; peak RSS of the process is printed. The baseline is
-the vectorised NumPy right-hand side under solve_ivp; where it would take too long it is
-timed over ``--baseline-horizon`` seconds and extrapolated linearly (said so). Accuracy:
-armsync against the baseline's DOP853 rtol 1e-12 at the smallest size. The cost exponent is
-the slope of log(run time) against log(N).
+about N/6 agents pinned with the Fig. 4 k = 335 and lambda = 37, law (28), damped inverse;
+see benchmarks/baseline.py ``random_network_arrays``). The coupling c is designed for each
+network (armsync.design, bisection with k held): the least c with lambda_min(c L^S + K) >=
+A1_TARGET. With Fig. 4's c = 8 these networks do not synchronise (lambda_min 2.7 at
+N = 100): most agents, pinned ones too, stay 0.1-4 m off x_d, some spin at hundreds of
+rad/s, and the run is chaotic, so no two integrators agree after a few seconds (measured:
+armsync and the baseline 5.3 m apart at 10 s, N = 100).
+
+armsync saves a decimated trajectory (every 0.1 s) so memory stays small; peak RSS of the
+process is printed. The baseline is the vectorised NumPy right-hand side under solve_ivp;
+where it would take too long it is timed over ``--baseline-horizon`` seconds and
+extrapolated linearly (said so). Accuracy at the smallest size: the baseline's DOP853 at
+rtol 1e-12 and 1e-13 are the references; agents where the two disagree by more than
+REFERENCE_AGREEMENT are reported as sensitive and left out of armsync's error. The cost
+exponent is the slope of log(run time) against log(N).
 """
 
 from __future__ import annotations
@@ -33,8 +41,26 @@ from armsync.schedule import AlwaysOn  # noqa: E402
 from armsync.simulate import Network, SolverOptions, simulate  # noqa: E402
 
 
-def armsync_problem(n):
+# lambda_min(c L^S + K) of the paper's Fig. 4 network and gains (the left side of (A1),
+# recomputed by armsync design): the benchmark networks get at least the paper's margin.
+A1_TARGET = 10.9
+REFERENCE_AGREEMENT = 1e-7  # m, as in B1
+TARGET_ERROR = 1e-6  # m
+
+
+def designed_c(n):
+    from armsync.design.synthesis import synthesize_gains
+
     a = bl.random_network_arrays(n, seed=0)
+    d = synthesize_gains(a["graph"], a["pinned"], A1_TARGET, objective="c", k_fixed=a["k"],
+                         method="bisection")
+    if not d.ok:
+        raise SystemExit(f"N = {n}: no c reaches lambda_min {A1_TARGET}: {d.reason}")
+    return d.c
+
+
+def armsync_problem(n, c=8.0):
+    a = bl.random_network_arrays(n, seed=0, c=c)
     arms = stack_arms([PlanarArm.from_parameters(link_lengths=a["link_lengths"][i],
                                                  link_masses=a["link_masses"][i],
                                                  com_distances=a["com_distances"][i])
@@ -55,41 +81,58 @@ def main():
     p.add_argument("--horizon", type=float, default=10.0)
     p.add_argument("--method", default="dopri8")
     p.add_argument("--rtol", type=float, default=1e-9)
+    p.add_argument("--error-norm", default="max", choices=["max", "rms"],
+                   help="armsync's step error norm; an RMS over 5N components lets one "
+                        "agent's error grow as N grows")
     p.add_argument("--baseline-rtol", type=float, default=1e-8)
     p.add_argument("--baseline-horizon", type=float, default=1.0,
                    help="horizon of the timed baseline run at the largest sizes")
     args = p.parse_args()
     opts = SolverOptions(method=args.method, rtol=args.rtol, atol=args.rtol * 1e-2,
-                         singular_threshold=None)
+                         singular_threshold=None, error_norm=args.error_norm)
     rows = []
     for n in args.sizes:
-        a, net, ctl = armsync_problem(n)
+        t = time.perf_counter()
+        c = designed_c(n)
+        print(f"N = {n:6d}: designed c = {c:.4g} (lambda_min(c L^S + K) >= {A1_TARGET}) in "
+              f"{time.perf_counter() - t:.1f} s", flush=True)
+        a, net, ctl = armsync_problem(n, c)
         res = simulate(net, ctl, AlwaysOn(), paper_trajectory(), (0.0, args.horizon),
                        q0=a["q0"], dq0=a["dq0"], solver=opts, save_dt=0.1)
         row = dict(n=n, compile_s=res.timings["compile_s"], run_s=res.timings["run_s"],
                    steps=res.stats.get("num_steps"), status=res.status.code, rss_gb=rss_gb())
-        print(f"N = {n:6d}: armsync {args.method} rtol {args.rtol:g}: compile "
+        print(f"N = {n:6d}: armsync {args.method} rtol {args.rtol:g} ({args.error_norm} norm): compile "
               f"{row['compile_s']:.2f} s, run {row['run_s']:.2f} s, {row['steps']} steps, "
               f"{row['status']}, peak RSS {row['rss_gb']:.2f} GB", flush=True)
-        prob = bl.random_problem(n, seed=0)
+        prob = bl.random_problem(n, seed=0, c=c)
         horizon = args.horizon if n <= 1000 else min(args.horizon, args.baseline_horizon)
-        t_eval = np.arange(0.0, horizon + 1e-9, 0.1)
+        t_eval = np.round(np.arange(0.0, horizon + 1e-9, 0.1), 12)
         _, qb, _, _, st = bl.simulate_baseline(prob, t_eval, rtol=args.baseline_rtol,
                                                atol=args.baseline_rtol * 1e-2)
         scale = args.horizon / horizon
         row["baseline_s"] = st["wall_s"] * scale
         row["baseline_extrapolated"] = scale != 1.0
-        diff = np.nanmax(np.abs(qb - res.q[: len(t_eval)]))
+        xa = prob.positions(res.q[: len(t_eval)])
+        diff = np.nanmax(np.linalg.norm(prob.positions(qb) - xa, axis=-1))
         print(f"          baseline DOP853 rtol {args.baseline_rtol:g}: {st['wall_s']:.2f} s over "
               f"{horizon:g} s{' -> EXTRAPOLATED x%g' % scale if scale != 1 else ''} = "
               f"{row['baseline_s']:.1f} s; ratio {row['baseline_s'] / row['run_s']:.1f}x; "
-              f"max |q_armsync - q_baseline| {diff:.1e} rad", flush=True)
+              f"max ||x_armsync - x_baseline|| {diff:.1e} m", flush=True)
+        err_after = np.nanmax(res.error[res.t >= 0.5 * args.horizon])
+        print(f"          tracking: max ||x_i - x_d|| after {0.5 * args.horizon:g} s = "
+              f"{err_after:.3g} m", flush=True)
         if n == args.sizes[0]:
-            _, qr, _, _, _ = bl.simulate_baseline(prob, t_eval, rtol=1e-12, atol=1e-14)
-            xa = np.stack([prob.positions(q) for q in res.q[: len(t_eval)]])
-            xr = np.stack([prob.positions(q) for q in qr])
-            print(f"          accuracy at N = {n}: armsync {np.nanmax(np.linalg.norm(xa - xr, axis=-1)):.1e}"
-                  " m against DOP853 rtol 1e-12", flush=True)
+            refs = [bl.simulate_baseline(prob, t_eval, rtol=r, atol=r * 1e-2)
+                    for r in (1e-12, 1e-13)]
+            x12, x13 = (prob.positions(r[1]) for r in refs)
+            sens = np.nanmax(np.linalg.norm(x12 - x13, axis=-1), axis=0)
+            good = sens <= REFERENCE_AGREEMENT
+            err = np.nanmax(np.linalg.norm(xa - x13, axis=-1)[:, good]) if good.any() else np.nan
+            row["accuracy_m"] = float(err)
+            print(f"          accuracy at N = {n}: the references (DOP853 1e-12, 1e-13) agree "
+                  f"to {np.nanmax(sens):.1e} m; {int((~good).sum())} of {n} agents disagree by "
+                  f"> {REFERENCE_AGREEMENT:g} m; on the others armsync is within {err:.1e} m "
+                  f"(target <= {TARGET_ERROR:g} m)", flush=True)
         rows.append(row)
     if len(rows) >= 2:
         ns = np.log([r["n"] for r in rows])

@@ -333,11 +333,12 @@ def elbow_angles(lengths: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 
 def random_network_arrays(n_agents: int, *, seed: int = 0, mean_degree: float = 3.0,
-                          offset: float = 0.3) -> dict:
+                          offset: float = 0.3, c: float = 8.0) -> dict:
     """Plain arrays of an N-agent paper-like network: the two paper arms alternating, a
-    random spanning digraph (armsync's), the Fig. 4 gains pinning ~N/6 agents, and each arm
-    at rest with its end-effector ``offset`` m from x_d(0) in a random direction (elbow
-    branch). Keyword arguments of :meth:`BaselineProblem.build`, plus ``graph``."""
+    random spanning digraph (armsync's), the Fig. 4 gains pinning ~N/6 agents (coupling
+    ``c``, 8 in Fig. 4), and each arm at rest with its end-effector ``offset`` m from x_d(0)
+    in a random direction (elbow branch). Keyword arguments of
+    :meth:`BaselineProblem.build`, plus ``graph``."""
     from armsync.graph import random_spanning_digraph
     from armsync.robots.planar import paper_arms
 
@@ -356,14 +357,14 @@ def random_network_arrays(n_agents: int, *, seed: int = 0, mean_degree: float = 
         inertias=np.array([np.asarray(a.inertias) for a in arms]),
         senders=graph.senders, receivers=graph.receivers, weights=graph.weights,
         k=335.0, pinned=graph.pin(max(1, n_agents // 6, graph.zero_in_degree().size)),
-        lam=37.0, c=8.0, q0=elbow_angles(lengths, targets), dq0=np.zeros((n_agents, 2)),
+        lam=37.0, c=float(c), q0=elbow_angles(lengths, targets), dq0=np.zeros((n_agents, 2)),
     )
 
 
 def random_problem(n_agents: int, *, seed: int = 0, inverse: str = "damped",
-                   damping: float = 0.05, work_intervals=((-np.inf, np.inf),)):
+                   damping: float = 0.05, work_intervals=((-np.inf, np.inf),), c: float = 8.0):
     """A :class:`BaselineProblem` on :func:`random_network_arrays`."""
-    arrays = random_network_arrays(n_agents, seed=seed)
+    arrays = random_network_arrays(n_agents, seed=seed, c=c)
     arrays.pop("graph")
     return BaselineProblem.build(**arrays, inverse=inverse, damping=damping,
                                  work_intervals=work_intervals)
