@@ -101,7 +101,8 @@ def main():
                        q0=a["q0"], dq0=a["dq0"], solver=opts, save_dt=0.1)
         row = dict(n=n, compile_s=res.timings["compile_s"], run_s=res.timings["run_s"],
                    steps=res.stats.get("num_steps"), status=res.status.code, rss_gb=rss_gb())
-        print(f"N = {n:6d}: armsync {args.method} rtol {args.rtol:g} ({args.error_norm} norm): compile "
+        print(f"N = {n:6d}: armsync {args.method} rtol {args.rtol:g} ({args.error_norm} norm): "
+              "compile "
               f"{row['compile_s']:.2f} s, run {row['run_s']:.2f} s, {row['steps']} steps, "
               f"{row['status']}, peak RSS {row['rss_gb']:.2f} GB", flush=True)
         prob = bl.random_problem(n, seed=0, c=c)

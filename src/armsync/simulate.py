@@ -230,8 +230,8 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool,
     """A jitted solve for one solver configuration; JAX re-traces only on new shapes.
 
     Returns (saved instants, saved values, t_final, (q, dq, effort) at t_final with a leading
-    axis of 1, result code, stats); the saved values are the state (q, dq, effort) or, with ``save="metrics"``, the
-    tuple of :func:`metric_signals`."""
+    axis of 1, result code, stats); the saved values are the state (q, dq, effort) or, with
+    ``save="metrics"``, the tuple of :func:`metric_signals`."""
     solver = SOLVERS[options.method]()
     threshold = options.singular_threshold or 0.0
 
@@ -397,11 +397,12 @@ def simulate(
     y_out = jax.tree_util.tree_map(lambda a: np.asarray(a)[keep], ys_saved)
     if t_out.size == 0 or t_out[-1] < t_end:
         t_out = np.append(t_out, t_end)
-        last = (y_final if save == "trajectory" else
-                _compiled_metric_signals()(args, t_final, _flatten([a[0] for a in y_final])))
-        y_out = jax.tree_util.tree_map(
-            lambda a, b: np.concatenate([a, np.asarray(b)[None] if save == "metrics" else b]),
-            y_out, last)
+        last = y_final  # leading axis of 1
+        if save == "metrics":
+            last = tuple(np.asarray(v)[None] for v in _compiled_metric_signals()(
+                args, t_final, _flatten([a[0] for a in y_final])))
+        y_out = jax.tree_util.tree_map(lambda a, b: np.concatenate([a, np.asarray(b)]),
+                                       y_out, last)
 
     start = time.perf_counter()
     if save == "trajectory":
