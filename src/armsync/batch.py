@@ -260,11 +260,9 @@ def _solve_stacked(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, 
                                   "one system with one lambda, c, x_d and schedule); use 'vmap'")
     cp = network.coupling
     offs = (np.arange(b) * n)[:, None]
-    coupling = EdgeCoupling(
-        senders=jnp.asarray((np.asarray(cp.senders)[None] + offs).reshape(-1).astype(np.int32)),
-        receivers=jnp.asarray((np.asarray(cp.receivers)[None] + offs).reshape(-1)
-                              .astype(np.int32)),
-        weights=jnp.asarray(np.tile(np.asarray(cp.weights), b)), n_agents=b * n)
+    coupling = EdgeCoupling.from_edges(np.asarray(cp.senders)[None] + offs,
+                                       np.asarray(cp.receivers)[None] + offs,
+                                       np.tile(np.asarray(cp.weights), b), b * n)
     arms = jax.tree_util.tree_map(
         lambda a: jnp.tile(a, (b,) + (1,) * (a.ndim - 1)) if a.ndim else a, network.arms)
     big = Network(arms=arms, coupling=coupling)

@@ -34,27 +34,53 @@ class EdgeCoupling(eqx.Module):
     """The communication digraph as an edge list, for the hot path (segment sums, no N x N).
 
     Edge e carries information from ``senders[e]`` (j) to ``receivers[e]`` (i) with weight
-    ``weights[e]`` = a_ij > 0. Indices are 0-based.
+    ``weights[e]`` = a_ij > 0. Indices are 0-based. Build with :meth:`from_edges` or
+    :meth:`from_digraph`: they sort the edges by receiver and precompute the in-degrees
+    d_i = sum_j a_ij that :meth:`consensus` relies on.
     """
 
     senders: jnp.ndarray
     receivers: jnp.ndarray
     weights: jnp.ndarray
+    in_degree: jnp.ndarray
     n_agents: int = eqx.field(static=True)
+
+    def __check_init__(self):
+        r = self.receivers
+        if not isinstance(r, jax.core.Tracer) and np.any(np.diff(np.asarray(r)) < 0):
+            raise ValueError("EdgeCoupling: receivers must be sorted (consensus sums them in "
+                             "sorted order); build it with EdgeCoupling.from_edges")
+
+    @classmethod
+    def from_edges(cls, senders, receivers, weights, n_agents: int) -> EdgeCoupling:
+        senders = np.asarray(senders, dtype=np.int32).reshape(-1)
+        receivers = np.asarray(receivers, dtype=np.int32).reshape(-1)
+        weights = np.asarray(weights, dtype=float).reshape(-1)
+        order = np.argsort(receivers, kind="stable")
+        return cls(
+            senders=jnp.asarray(senders[order]),
+            receivers=jnp.asarray(receivers[order]),
+            weights=jnp.asarray(weights[order]),
+            in_degree=jnp.asarray(np.bincount(receivers, weights, minlength=n_agents)),
+            n_agents=int(n_agents),
+        )
 
     @classmethod
     def from_digraph(cls, graph) -> EdgeCoupling:
-        return cls(
-            senders=jnp.asarray(np.asarray(graph.senders, dtype=np.int32)),
-            receivers=jnp.asarray(np.asarray(graph.receivers, dtype=np.int32)),
-            weights=jnp.asarray(np.asarray(graph.weights, dtype=float)),
-            n_agents=int(graph.n_agents),
-        )
+        return cls.from_edges(graph.senders, graph.receivers, graph.weights, graph.n_agents)
 
     def consensus(self, s: jnp.ndarray) -> jnp.ndarray:
-        """sum_j a_ij (s_j - s_i) for every agent i; ``s`` has shape (N, n)."""
-        flow = self.weights[:, None] * (s[self.senders] - s[self.receivers])
-        return jax.ops.segment_sum(flow, self.receivers, num_segments=self.n_agents)
+        """sum_j a_ij (s_j - s_i) = (A s)_i - d_i s_i for every agent i, eq. (8); ``s`` has
+        shape (N, n).
+
+        Written as A s - D s rather than per-edge differences: one gather (senders) instead
+        of two, and a segment sum over receivers in sorted order: about 17 % less time for the
+        whole right-hand side at N = 10,000 (benchmarks/README.md).
+        """
+        flow = self.weights[:, None] * s[self.senders]
+        into = jax.ops.segment_sum(flow, self.receivers, num_segments=self.n_agents,
+                                   indices_are_sorted=True)
+        return into - self.in_degree[:, None] * s
 
 
 class PinningControl(eqx.Module):
