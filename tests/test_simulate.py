@@ -263,7 +263,11 @@ OVERFLOWING_START = [[-1.0067082606269682, 2.3247403024043907],
                      [2.179435230395767, -1.9144108320750084]]
 
 
-def test_a_first_step_that_overflows_is_shrunk_not_stuck():
+@pytest.mark.parametrize("dt0", [None, 0.01])
+def test_a_first_step_that_overflows_is_shrunk_not_stuck(dt0):
+    """dt0 = 0.01 s was diffrax's start before armsync estimated its own: that trial step
+    overflows here, and the NaN-safe error norm must shrink it. The estimate (None) starts
+    below the overflow."""
     data = copy.deepcopy(load_scenario("paper-continuous").raw)
     data["control"].pop("pin_count")
     data["control"]["pinned"] = [1, 2, 3, 4, 5, 6]
@@ -272,7 +276,8 @@ def test_a_first_step_that_overflows_is_shrunk_not_stuck():
         agent["q0"] = q0
     data["simulation"]["t1"] = 0.05
     data["output"]["settle_time"] = 0.0
-    scenario = replace_solver(scenario_from_dict(data), rtol=1e-9, atol=1e-11, max_steps=5000)
+    scenario = replace_solver(scenario_from_dict(data), rtol=1e-9, atol=1e-11, max_steps=5000,
+                              dt0=dt0)
     result = run_scenario(scenario)
     assert result.status.code == "ok", result.status
     assert result.stats["num_steps"] < 1000

@@ -30,6 +30,7 @@ import optimistix as optx
 
 from armsync import _jax  # noqa: F401
 from armsync._fastmath import det_small, small_sum, solve_small
+from armsync._initial_step import initial_step
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.errors import SimulationError
 from armsync.result import Result, Status
@@ -64,7 +65,8 @@ class SolverOptions:
         rtol, atol: local error tolerances of the adaptive controller. With the defaults the
             worst task-space error over those cases was 1.6e-7 m (the sensitive
             ``paper-fig5`` damped run); looser settings gave up to 1.4e-4 m there.
-        dt0: first step (None: chosen by the solver).
+        dt0: first step [s] (None: Hairer's starting-step estimate, two evaluations of the
+            field; see :mod:`armsync._initial_step`).
         max_steps: step budget; when spent the run stops with status ``max_steps``.
         singular_threshold: stop with status ``singular`` when an agent's |det J| (in m^n;
             sqrt(det J J^T) for redundant arms) falls to this. None disables the watch.
@@ -265,13 +267,20 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool,
         if has_jumps:
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
         shape = args.network.arms.link_lengths.shape
+        term = diffrax.ODETerm(_flat_field)
+        v0 = _flatten(y0)
+        dt0 = options.dt0
+        if dt0 is None:
+            dt0 = initial_step(_flat_field, ts[0], v0, args, order=solver.error_order(term),
+                               rtol=options.rtol, atol=options.atol, norm=norm,
+                               t_end=ts[-1])
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(_flat_field),
+            term,
             solver,
             ts[0],
             ts[-1],
-            options.dt0,
-            _flatten(y0),
+            dt0,
+            v0,
             args,
             saveat=diffrax.SaveAt(subs=[on_grid(ts), diffrax.SubSaveAt(t1=True)]),
             stepsize_controller=controller,
