@@ -318,3 +318,37 @@ def test_metrics_only_run_gives_the_metrics_of_the_full_run(name, inverse):
             assert b["overall"][key] == pytest.approx(value, rel=1e-12, abs=1e-13), key
     with pytest.raises(SimulationError, match="needs the trajectory"):
         reduced.save_csv("unused.csv")
+
+
+def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_values():
+    """The in-process executable cache: same configuration and shapes -> no new compile,
+    and the reused executable computes with the new run's values (gain and start), as a
+    solve compiled afresh does."""
+    import armsync.simulate as sim
+
+    base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
+                               t_span=(0.0, 0.5))
+    first = run_scenario(base)
+    raw = copy.deepcopy(base.raw)
+    raw["control"]["k"] = 200.0
+    raw["agents"][0]["q0"] = [0.3, 1.1]
+    raw["simulation"]["t1"] = 0.5
+    raw["output"]["settle_time"] = 0.0
+    raw["control"]["inverse"] = "damped"
+    other = scenario_from_dict(raw)
+    second = run_scenario(other)
+    assert second.timings["compile_reused"] is True
+    assert second.timings["compile_s"] < 0.1
+    sim._EXECUTABLES.clear()
+    fresh = run_scenario(other)
+    assert fresh.timings["compile_reused"] is False
+    np.testing.assert_array_equal(second.q, fresh.q)
+    assert not np.allclose(second.q[-1], first.q[-1])
+
+
+def test_a_run_of_another_shape_compiles_anew():
+    base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
+                               t_span=(0.0, 0.2))
+    run_scenario(base)
+    longer = run_scenario(dataclasses.replace(base, t_span=(0.0, 0.3)))  # more saved instants
+    assert longer.timings["compile_reused"] is False

@@ -36,6 +36,7 @@ from armsync.simulate import (
     _compiled_solver,
     _jacobian_measures,
     _status,
+    compile_once,
     save_times,
 )
 
@@ -230,10 +231,13 @@ def _solve_vmap(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, sb,
                 det_sign, jumps, save):
     args, axes = _run_args(network, control, desired, kb, lamb, cb, pb, sb, eb, det_sign)
     solve = _compiled_solver(solver, jumps is not None, False, save)
-    batched = jax.jit(jax.vmap(solve, in_axes=(axes, 0, None, None if jumps is None else 0)))
+    in_axes = (axes, 0, None, None if jumps is None else 0)
+    batched = jax.jit(jax.vmap(solve, in_axes=in_axes))
     jump_ts = None if jumps is None else jnp.asarray(jumps)
     start = time.perf_counter()
-    compiled = batched.lower(args, y0, ts, jump_ts).compile()
+    axes_key = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
+    compiled, _ = compile_once(batched, args, y0, ts, jump_ts,
+                                    key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     ts_saved, ys, t_final, y_final, code, stats = jax.block_until_ready(
@@ -277,7 +281,8 @@ def _solve_stacked(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, 
                              False, save)
     jump_ts = None if jumps is None else jnp.asarray(jumps[0])
     start = time.perf_counter()
-    compiled = solve.lower(args, (q0, dq0, e0), ts, jump_ts).compile()
+    compiled, _ = compile_once(solve, args, (q0, dq0, e0), ts, jump_ts,
+                                    key=("single", solve))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     ts_saved, ys, t_final, y_final, code, stats = jax.block_until_ready(

@@ -16,6 +16,7 @@ is spent.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import time
@@ -27,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
+from jax.api_util import shaped_abstractify
 
 from armsync import _jax  # noqa: F401
 from armsync._fastmath import det_small, small_sum, solve_small
@@ -298,6 +300,35 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool,
     return jax.jit(solve)
 
 
+# Compiled solves kept in this process, most recently used last. A second simulate() of the
+# same configuration and shapes (a gain loop, a sweep worker's next chunk) then skips tracing
+# and lowering (1.2-1.5 s for the paper's case), which the persistent cache cannot skip.
+_EXECUTABLES: collections.OrderedDict = collections.OrderedDict()
+_MAX_EXECUTABLES = 16
+
+
+def compile_once(fn, *args, key=()):
+    """``fn.lower(*args).compile()``, reused for later calls with the same ``key`` and the
+    same argument structure (pytree, static fields), shapes, dtypes and weak types.
+
+    Returns (compiled, reused). A structure with unhashable static data is compiled anew
+    each time."""
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    signature = (key, treedef, tuple(shaped_abstractify(x) for x in leaves))
+    try:
+        compiled = _EXECUTABLES.get(signature)
+    except TypeError:
+        return fn.lower(*args).compile(), False
+    if compiled is not None:
+        _EXECUTABLES.move_to_end(signature)
+        return compiled, True
+    compiled = fn.lower(*args).compile()
+    _EXECUTABLES[signature] = compiled
+    while len(_EXECUTABLES) > _MAX_EXECUTABLES:
+        _EXECUTABLES.popitem(last=False)
+    return compiled, False
+
+
 @functools.lru_cache(maxsize=8)
 def _compiled_signals():
     def signals(args: _Args, ts, ys):
@@ -390,7 +421,7 @@ def simulate(
     solve = _compiled_solver(solver, jumps.size > 0, progress, save)
     jump_ts = jnp.asarray(jumps) if jumps.size else None
     start = time.perf_counter()
-    compiled = solve.lower(args, y0, ts, jump_ts).compile()
+    compiled, reused = compile_once(solve, args, y0, ts, jump_ts, key=("single", solve))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     out = compiled(args, y0, ts, jump_ts)
@@ -430,7 +461,8 @@ def simulate(
     signals_s = time.perf_counter() - start
     status = _status(int(code), t_end, manip[-1], dq_end, solver, control.inverse)
     stats = {k: int(np.asarray(v)) for k, v in stats.items() if np.asarray(v).ndim == 0}
-    timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s)
+    timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s,
+                   compile_reused=reused)
     return Result(
         t=t_out,
         effort=effort,
