@@ -6,8 +6,9 @@ baseline's DOP853 at rtol 1e-13); a second reference at rtol 1e-12 measures how 
 each agent is: agents where the two references differ by more than REFERENCE_AGREEMENT are
 reported as ill-conditioned and left out of the accuracy measure. For each engine the
 cheapest configuration (solver x rtol) that reaches TARGET_ERROR on the well-conditioned
-agents is found, and the ratio of their wall times printed (armsync: warm run, compile
-apart). Finally a fresh process runs the armsync default and reports its compile time, to
+agents is found, and the ratio of their wall times printed (armsync: best of WARM_REPEATS
+warm runs; compile apart, measured cold against an empty persistent cache of the script's
+own). Finally a fresh process runs the armsync default and reports its compile time, to
 show the persistent compilation cache at work.
 
     python benchmarks/b1_single_run.py            # both cases (~5 minutes here)
@@ -19,12 +20,20 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+# Compile times are measured cold: a persistent cache of its own, empty at the start (a
+# cache left by earlier runs would turn "compile" into a cache load). The second process
+# uses the same directory, to show the cache at work. ARMSYNC_JAX_CACHE set by the caller
+# wins.
+os.environ.setdefault("ARMSYNC_JAX_CACHE", tempfile.mkdtemp(prefix="armsync-b1-cache-"))
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -36,6 +45,7 @@ from armsync.scenario.run import replace_solver  # noqa: E402
 TARGET_ERROR = 1e-6          # m, the accuracy bar
 REFERENCE_AGREEMENT = 1e-7   # m: references closer than this make an agent well-conditioned
 HORIZON = 10.0
+WARM_REPEATS = 5
 
 
 def case(name: str):
@@ -81,9 +91,11 @@ def run_case(name: str, quick: bool) -> dict:
           f"{REFERENCE_AGREEMENT:g} m)")
 
     rows = []
+    # The same tolerance range for both engines, so that each gets its cheapest
+    # configuration at the target.
     base_cfg = [("DOP853", r) for r in ((1e-8, 1e-9, 1e-10) if quick else
-                                        (1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
-    base_cfg += [("RK45", r) for r in ((1e-9,) if quick else (1e-8, 1e-9, 1e-10))]
+                                        (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
+    base_cfg += [("RK45", r) for r in ((1e-9,) if quick else (1e-7, 1e-8, 1e-9, 1e-10))]
     for method, rtol in base_cfg:
         t, q, dq, eff, st = bl.simulate_baseline(problem, t_eval, method=method, rtol=rtol,
                                                  atol=rtol * 1e-2)
@@ -93,13 +105,18 @@ def run_case(name: str, quick: bool) -> dict:
         print(f"  baseline {method:6s} rtol {rtol:6.0e}: {st['wall_s']:7.3f} s, "
               f"error {e:.2e} m, {st['nfev']} RHS calls", flush=True)
 
-    arm_cfg = [("tsit5", r) for r in ((1e-9, 1e-10) if quick else (1e-8, 1e-9, 1e-10, 1e-11))]
-    arm_cfg += [("dopri5", r) for r in (() if quick else (1e-9, 1e-10))]
-    arm_cfg += [("dopri8", r) for r in ((1e-9, 1e-11) if quick else (1e-8, 1e-9, 1e-10, 1e-11))]
+    arm_cfg = [("tsit5", r) for r in ((1e-9, 1e-10) if quick else
+                                      (1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
+    arm_cfg += [("dopri5", r) for r in (() if quick else (1e-8, 1e-9, 1e-10))]
+    arm_cfg += [("dopri8", r) for r in ((1e-9, 1e-11) if quick else
+                                       (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
     for method, rtol in arm_cfg:
         s2 = replace_solver(sc, method=method, rtol=rtol, atol=rtol * 1e-2)
         first = run_scenario(s2)
-        second = run_scenario(s2)  # warm: the compiled solve is reused
+        # Warm runs reuse the compiled solve; the best of WARM_REPEATS, since a run of
+        # 0.1-0.3 s varies by up to 2x on a shared 2-core machine.
+        second = min((run_scenario(s2) for _ in range(WARM_REPEATS)),
+                     key=lambda r: r.timings["run_s"])
         e = err_on(good, second.x, x13)
         rows.append(dict(engine="armsync", config=f"{method} rtol {rtol:g}",
                          wall_s=second.timings["run_s"], compile_s=first.timings["compile_s"],

@@ -1,6 +1,6 @@
 """B3: large networks. Random sparse digraphs with a spanning tree, N agents, one run each.
 
-    python benchmarks/b3_scale.py --sizes 100 1000 10000 --horizon 10
+    python benchmarks/b3_scale.py --sizes 100 1000 10000 --horizon 10 --baseline-horizon 1
 
 Both engines integrate the same network (the two paper arms alternating, mean in-degree 3,
 about N/6 agents pinned with the Fig. 4 k = 335 and lambda = 37, law (28), damped inverse;
@@ -10,6 +10,11 @@ A1_TARGET. With Fig. 4's c = 8 these networks do not synchronise (lambda_min 2.7
 N = 100): most agents, pinned ones too, stay 0.1-4 m off x_d, some spin at hundreds of
 rad/s, and the run is chaotic, so no two integrators agree after a few seconds (measured:
 armsync and the baseline 5.3 m apart at 10 s, N = 100).
+
+Equal accuracy, as in B1: at the smallest size both engines are run at each rtol of
+CANDIDATE_RTOLS (atol = rtol / 100), loosest first, against the two tight references, and
+each keeps the loosest rtol within TARGET_ERROR on the well-conditioned agents; the larger
+sizes run at those tolerances (``--rtol`` / ``--baseline-rtol`` override).
 
 armsync saves a decimated trajectory (every 0.1 s) so memory stays small; peak RSS of the
 process is printed. The baseline is the vectorised NumPy right-hand side under solve_ivp;
@@ -71,6 +76,60 @@ def armsync_problem(n, c=8.0):
     return a, net, ctl
 
 
+# rtol candidates of the equal-accuracy calibration (atol = rtol / 100), loosest first.
+CANDIDATE_RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+
+
+def options(rtol, args):
+    return SolverOptions(method=args.method, rtol=rtol, atol=rtol * 1e-2,
+                         singular_threshold=None, error_norm=args.error_norm)
+
+
+def references(prob, t_eval):
+    """Positions of the two tight references and the mask of agents where they agree."""
+    refs = [bl.simulate_baseline(prob, t_eval, rtol=r, atol=r * 1e-2) for r in (1e-12, 1e-13)]
+    x12, x13 = (prob.positions(r[1]) for r in refs)
+    sens = np.nanmax(np.linalg.norm(x12 - x13, axis=-1), axis=0)
+    return x13, sens, sens <= REFERENCE_AGREEMENT
+
+
+def calibrate(n, horizon, args):
+    """The loosest rtol of each engine whose run is within TARGET_ERROR of the reference on
+    the well-conditioned agents, at size n (as B1 does): the two engines then run the large
+    sizes at equal accuracy."""
+    c = designed_c(n)
+    a, net, ctl = armsync_problem(n, c)
+    prob = bl.random_problem(n, seed=0, c=c)
+    t_eval = np.round(np.arange(0.0, horizon + 1e-9, 0.1), 12)
+    x_ref, sens, good = references(prob, t_eval)
+    print(f"calibration at N = {n}: the references (DOP853 1e-12, 1e-13) agree to "
+          f"{np.nanmax(sens):.1e} m; {int((~good).sum())} of {n} agents disagree by > "
+          f"{REFERENCE_AGREEMENT:g} m and are left out", flush=True)
+    print("| rtol | armsync error [m] | armsync run [s] | steps | baseline error [m] | "
+          "baseline [s] |\n|---|---|---|---|---|---|", flush=True)
+    chosen = {}
+    for rtol in CANDIDATE_RTOLS:
+        res = simulate(net, ctl, AlwaysOn(), paper_trajectory(), (0.0, horizon), q0=a["q0"],
+                       dq0=a["dq0"], solver=options(rtol, args), save_dt=0.1)
+        err_a = np.nanmax(np.linalg.norm(prob.positions(res.q[: len(t_eval)]) - x_ref,
+                                         axis=-1)[:, good])
+        _, qb, _, _, st = bl.simulate_baseline(prob, t_eval, rtol=rtol, atol=rtol * 1e-2)
+        err_b = np.nanmax(np.linalg.norm(prob.positions(qb) - x_ref, axis=-1)[:, good])
+        print(f"| {rtol:g} | {err_a:.1e} | {res.timings['run_s']:.2f} | "
+              f"{res.stats.get('num_steps')} | {err_b:.1e} | {st['wall_s']:.2f} |", flush=True)
+        for engine, err in (("armsync", err_a), ("baseline", err_b)):
+            if engine not in chosen and err <= TARGET_ERROR:
+                chosen[engine] = rtol
+        if len(chosen) == 2:
+            break
+    if len(chosen) < 2:
+        raise SystemExit(f"calibration: no rtol in {CANDIDATE_RTOLS} reaches {TARGET_ERROR} m "
+                         f"for {sorted({'armsync', 'baseline'} - set(chosen))}")
+    print(f"equal accuracy (<= {TARGET_ERROR:g} m at N = {n}): armsync rtol "
+          f"{chosen['armsync']:g}, baseline DOP853 rtol {chosen['baseline']:g}", flush=True)
+    return chosen["armsync"], chosen["baseline"]
+
+
 def rss_gb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
 
@@ -80,16 +139,22 @@ def main():
     p.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000])
     p.add_argument("--horizon", type=float, default=10.0)
     p.add_argument("--method", default="dopri8")
-    p.add_argument("--rtol", type=float, default=1e-9)
+    p.add_argument("--rtol", type=float, default=None,
+                   help="armsync's rtol at every size (default: the loosest of CANDIDATE_RTOLS "
+                        "that reaches TARGET_ERROR at the smallest size)")
     p.add_argument("--error-norm", default="max", choices=["max", "rms"],
                    help="armsync's step error norm; an RMS over 5N components lets one "
                         "agent's error grow as N grows")
-    p.add_argument("--baseline-rtol", type=float, default=1e-8)
+    p.add_argument("--baseline-rtol", type=float, default=None,
+                   help="the baseline's rtol (default: calibrated like --rtol)")
     p.add_argument("--baseline-horizon", type=float, default=1.0,
                    help="horizon of the timed baseline run at the largest sizes")
     args = p.parse_args()
-    opts = SolverOptions(method=args.method, rtol=args.rtol, atol=args.rtol * 1e-2,
-                         singular_threshold=None, error_norm=args.error_norm)
+    if args.rtol is None or args.baseline_rtol is None:
+        rtol, baseline_rtol = calibrate(args.sizes[0], args.horizon, args)
+        args.rtol = args.rtol if args.rtol is not None else rtol
+        args.baseline_rtol = args.baseline_rtol if args.baseline_rtol is not None else baseline_rtol
+    opts = options(args.rtol, args)
     rows = []
     for n in args.sizes:
         t = time.perf_counter()
@@ -123,11 +188,7 @@ def main():
         print(f"          tracking: max ||x_i - x_d|| after {0.5 * args.horizon:g} s = "
               f"{err_after:.3g} m", flush=True)
         if n == args.sizes[0]:
-            refs = [bl.simulate_baseline(prob, t_eval, rtol=r, atol=r * 1e-2)
-                    for r in (1e-12, 1e-13)]
-            x12, x13 = (prob.positions(r[1]) for r in refs)
-            sens = np.nanmax(np.linalg.norm(x12 - x13, axis=-1), axis=0)
-            good = sens <= REFERENCE_AGREEMENT
+            x13, sens, good = references(prob, t_eval)
             err = np.nanmax(np.linalg.norm(xa - x13, axis=-1)[:, good]) if good.any() else np.nan
             row["accuracy_m"] = float(err)
             print(f"          accuracy at N = {n}: the references (DOP853 1e-12, 1e-13) agree "
