@@ -141,16 +141,22 @@ def run_case(name: str, quick: bool) -> dict:
 
 
 def second_process() -> dict:
+    """The default solve of paper-fig4 (damped) in two fresh processes, one after the other:
+    the first compiles it (the runs above used other tolerances: rtol x 1e-2 is not exactly
+    the default atol) and writes the persistent cache, the second loads it."""
     code = ("import dataclasses, json; from armsync.scenario import load_scenario, run_scenario;"
             "sc = dataclasses.replace(load_scenario('paper-fig4').with_inverse('damped'),"
             " t_span=(0.0, 10.0)); r = run_scenario(sc);"
             "print(json.dumps(r.timings))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    t = json.loads(out.stdout.strip().splitlines()[-1])
-    print(f"\nfresh process, paper-fig4 damped default solver: compile {t['compile_s']:.2f} s "
-          f"(persistent cache), run {t['run_s']:.3f} s")
-    return t
+    times = []
+    for label in ("first fresh process (compiles)", "second fresh process (persistent cache)"):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True)
+        t = json.loads(out.stdout.strip().splitlines()[-1])
+        times.append(t)
+        print(f"{label}, paper-fig4 damped default solver: compile {t['compile_s']:.2f} s, "
+              f"run {t['run_s']:.3f} s")
+    return dict(first=times[0], second=times[1])
 
 
 def main():
