@@ -190,3 +190,22 @@ def test_metrics_only_batch_gives_the_metrics_of_the_states(mode):
             np.testing.assert_allclose(b[key], a[key], rtol=1e-12, atol=1e-13, err_msg=key)
         else:
             np.testing.assert_array_equal(b[key], a[key], err_msg=key)
+
+
+@pytest.mark.parametrize("mode", ["vmap", "stack"])
+def test_a_second_batch_of_the_same_shape_reuses_the_compiled_solve(mode):
+    """A sweep worker's later chunks: same shapes, new values -> no compile, and the results
+    of a solve compiled afresh."""
+    import armsync.simulate as sim
+
+    sim._EXECUTABLES.clear()  # earlier tests may have compiled this shape
+    sc = short("paper-fig4", t1=0.2, inverse="damped")
+    rng = np.random.default_rng(5)
+    first = batch(sc, Variation(q0=sc.q0[None] + rng.normal(scale=0.03, size=(2, 6, 2))),
+                  mode=mode)
+    q0 = sc.q0[None] + rng.normal(scale=0.03, size=(2, 6, 2))
+    second = batch(sc, Variation(q0=q0), mode=mode)
+    assert second.timings["compile_s"] < 0.1 < first.timings["compile_s"]
+    sim._EXECUTABLES.clear()
+    fresh = batch(sc, Variation(q0=q0), mode=mode)
+    np.testing.assert_array_equal(second.q, fresh.q)

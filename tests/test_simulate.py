@@ -326,6 +326,7 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
     solve compiled afresh does."""
     import armsync.simulate as sim
 
+    sim._EXECUTABLES.clear()
     base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
                                t_span=(0.0, 0.5))
     first = run_scenario(base)
@@ -347,6 +348,9 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
 
 
 def test_a_run_of_another_shape_compiles_anew():
+    import armsync.simulate as sim
+
+    sim._EXECUTABLES.clear()  # earlier tests may have compiled these shapes
     base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
                                t_span=(0.0, 0.2))
     run_scenario(base)
