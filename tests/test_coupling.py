@@ -7,20 +7,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from armsync.control.pinning import EdgeCoupling
-from armsync.graph import Digraph, random_spanning_digraph
+from armsync.graph import random_spanning_digraph
+
+from graph_strategies import digraphs
 
 # -(L s) against the dense Laplacian: each entry sums at most N - 1 products of weights in
 # [0.1, 10] and s in [-1, 1], so a few ulps of 10 N.
 COUPLING_ATOL = 1e-12
-
-
-@st.composite
-def digraphs(draw, max_agents=8):
-    n = draw(st.integers(1, max_agents))
-    pairs = [(j, i) for j in range(1, n + 1) for i in range(1, n + 1) if i != j]
-    chosen = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=len(pairs))) if pairs else []
-    weights = draw(st.lists(st.floats(0.1, 10.0), min_size=len(chosen), max_size=len(chosen)))
-    return Digraph.from_edges([(j, i, w) for (j, i), w in zip(chosen, weights)], n)
 
 
 @settings(max_examples=40, deadline=None)

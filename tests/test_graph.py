@@ -6,10 +6,11 @@ import networkx as nx
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from armsync.errors import GraphError
 from armsync.graph import Digraph, paper_graph, random_spanning_digraph
+
+from graph_strategies import digraphs
 
 # The paper's L_A (Section 5), the ground truth for the Laplacian convention (row sums zero).
 PAPER_L = np.array(
@@ -33,14 +34,6 @@ ROW_SUM_RTOL = 1e-13
 N_LARGE = 10_000
 LARGE_TIME_LIMIT_S = 2.0
 
-
-@st.composite
-def digraphs(draw, max_agents=10):
-    n = draw(st.integers(1, max_agents))
-    pairs = [(j, i) for j in range(1, n + 1) for i in range(1, n + 1) if i != j]
-    chosen = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=len(pairs))) if pairs else []
-    weights = draw(st.lists(st.floats(0.1, 10.0), min_size=len(chosen), max_size=len(chosen)))
-    return Digraph.from_edges([(j, i, w) for (j, i), w in zip(chosen, weights)], n)
 
 
 # ------------------------------------------------------------------ the paper's graph
