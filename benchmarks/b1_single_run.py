@@ -91,10 +91,10 @@ def run_case(name: str, quick: bool) -> dict:
           f"{REFERENCE_AGREEMENT:g} m)")
 
     rows = []
-    # The same tolerance range for both engines, so that each gets its cheapest
-    # configuration at the target.
+    # The same tolerance grid for both engines (half decades where the target is crossed),
+    # so that each gets its cheapest configuration at the target.
     base_cfg = [("DOP853", r) for r in ((1e-8, 1e-9, 1e-10) if quick else
-                                        (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
+                                        (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10, 1e-11))]
     base_cfg += [("RK45", r) for r in ((1e-9,) if quick else (1e-7, 1e-8, 1e-9, 1e-10))]
     for method, rtol in base_cfg:
         t, q, dq, eff, st = bl.simulate_baseline(problem, t_eval, method=method, rtol=rtol,
@@ -109,7 +109,7 @@ def run_case(name: str, quick: bool) -> dict:
                                       (1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
     arm_cfg += [("dopri5", r) for r in (() if quick else (1e-8, 1e-9, 1e-10))]
     arm_cfg += [("dopri8", r) for r in ((1e-9, 1e-11) if quick else
-                                       (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11))]
+                                       (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10, 1e-11))]
     for method, rtol in arm_cfg:
         s2 = replace_solver(sc, method=method, rtol=rtol, atol=rtol * 1e-2)
         first = run_scenario(s2)
