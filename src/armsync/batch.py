@@ -237,7 +237,7 @@ def _solve_vmap(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, sb,
     start = time.perf_counter()
     axes_key = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
     compiled, _ = compile_once(batched, args, y0, ts, jump_ts,
-                                    key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
+                               key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     ts_saved, ys, t_final, y_final, code, stats = jax.block_until_ready(
@@ -282,7 +282,7 @@ def _solve_stacked(network, control, desired, solver, ts, y0, kb, lamb, cb, pb, 
     jump_ts = None if jumps is None else jnp.asarray(jumps[0])
     start = time.perf_counter()
     compiled, _ = compile_once(solve, args, (q0, dq0, e0), ts, jump_ts,
-                                    key=("single", solve))
+                               key=("single", solve))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     ts_saved, ys, t_final, y_final, code, stats = jax.block_until_ready(
