@@ -39,10 +39,14 @@ from armsync.errors import SimulationError
 from armsync.result import Result, Status
 from armsync.schedule import Schedule, work_indicator
 
+# The explicit solvers run their stages in a plain lax.while_loop rather than diffrax's
+# default checkpointed one, which exists for reverse-mode gradients through the solve (armsync
+# takes none): it traces and lowers 0.2-0.4 s faster for the paper's case and its step is
+# no slower.
 SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
-    "tsit5": diffrax.Tsit5,
-    "dopri5": diffrax.Dopri5,
-    "dopri8": diffrax.Dopri8,
+    "tsit5": functools.partial(diffrax.Tsit5, scan_kind="lax"),
+    "dopri5": functools.partial(diffrax.Dopri5, scan_kind="lax"),
+    "dopri8": functools.partial(diffrax.Dopri8, scan_kind="lax"),
     "kvaerno5": diffrax.Kvaerno5,
 }
 
@@ -329,6 +333,9 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool,
             max_steps=options.max_steps,
             throw=False,
             progress_meter=meter,
+            # Plain while loops for the steps too (forward-mode autodiff only), for the
+            # same reason as the stage loops in SOLVERS.
+            adjoint=diffrax.ForwardMode(),
         )
         (ts_saved, t_final), (ys_saved, y_final) = sol.ts, sol.ys
         if save == "trajectory":
