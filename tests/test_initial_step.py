@@ -51,3 +51,18 @@ def test_an_overflowing_trial_state_falls_back_to_the_euler_scale():
     sc = 1e-8 + 1e-6
     assert np.isfinite(float(h))
     assert float(h) == pytest.approx(0.01 * (1 / sc) / (1 / sc))
+
+
+def test_the_field_is_traced_once():
+    """Both evaluations go through one loop body, so a large field is compiled once (a
+    second copy cost about 0.3 s of compile time on the paper's case)."""
+    traces = []
+
+    def field(t, y, args):
+        traces.append(t)
+        return -y
+
+    h = jax.jit(lambda: initial_step(field, 0.0, jnp.ones(3), None, order=9, rtol=1e-6,
+                                     atol=1e-8, norm=optx.rms_norm, t_end=5.0))()
+    assert len(traces) == 1
+    assert 0 < float(h) <= 5.0
