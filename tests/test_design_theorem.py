@@ -19,16 +19,8 @@ from armsync.design.theorem import (
 )
 from armsync.errors import DesignError
 from armsync.graph import paper_graph, random_spanning_digraph
+from armsync.report.reproduce import PAPER_LAPLACIAN as L_PAPER  # the paper's L_A, as printed
 
-# The Laplacian printed in Section 5, written out independently of armsync.graph.
-L_PAPER = np.array([
-    [0, 0, 0, 0, 0, 0],
-    [0, 0, 0, 0, 0, 0],
-    [0, 0, 1, 0, -1, 0],
-    [-1, 0, 0, 1, 0, 0],
-    [-1, -1, 0, -1, 3, 0],
-    [0, 0, -1, 0, -1, 2],
-], dtype=float)
 FIG4 = dict(c=8.0, lam=37.0, omega1=0.6, omega2=1.15, eps=10.0)
 PINNED5 = np.array([1, 1, 1, 1, 1, 0], bool)
 K5 = np.where(PINNED5, 335.0, 0.0)

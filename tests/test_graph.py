@@ -9,21 +9,10 @@ from hypothesis import given, settings
 
 from armsync.errors import GraphError
 from armsync.graph import Digraph, paper_graph, random_spanning_digraph
+from armsync.report.reproduce import PAPER_LAPLACIAN as PAPER_L  # the paper's L_A, as printed
 
 from graph_strategies import digraphs
 
-# The paper's L_A (Section 5), the ground truth for the Laplacian convention (row sums zero).
-PAPER_L = np.array(
-    [
-        [0, 0, 0, 0, 0, 0],
-        [0, 0, 0, 0, 0, 0],
-        [0, 0, 1, 0, -1, 0],
-        [-1, 0, 0, 1, 0, 0],
-        [-1, -1, 0, -1, 3, 0],
-        [0, 0, -1, 0, -1, 2],
-    ],
-    dtype=float,
-)
 
 # Laplacian row sums of random weighted graphs: each row adds at most N-1 weights in [0.1, 10]
 # and the diagonal, so the float error is a few ulps of the row's absolute sum.
@@ -33,7 +22,6 @@ ROW_SUM_RTOL = 1e-13
 # operations are O(E log E) in NumPy/scipy and take ~10 ms; the limit leaves room for a busy CI.
 N_LARGE = 10_000
 LARGE_TIME_LIMIT_S = 2.0
-
 
 
 # ------------------------------------------------------------------ the paper's graph

@@ -5,10 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from armsync.report.reproduce import PAPER_LAPLACIAN as PAPER_L  # the paper's L_A, as printed
 from armsync.report.reproduce import reproduce_paper
-
-PAPER_L = np.array([[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0], [0, 0, 1, 0, -1, 0],
-                    [-1, 0, 0, 1, 0, 0], [-1, -1, 0, -1, 3, 0], [0, 0, -1, 0, -1, 2]], float)
 
 
 @pytest.fixture(scope="module")

@@ -17,21 +17,10 @@ from armsync.graph import Digraph
 from armsync.robots.planar import paper_arms
 from armsync.scenario import builtin_names, load_scenario
 from armsync.schedule import AlwaysOn, Explicit, Periodic, RandomAperiodic
+from armsync.report.reproduce import PAPER_LAPLACIAN as PAPER_L  # the paper's L_A, as printed
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
-# The paper's L_A (Section 5), the ground truth for the Laplacian convention (row sums zero).
-PAPER_L = np.array(
-    [
-        [0, 0, 0, 0, 0, 0],
-        [0, 0, 0, 0, 0, 0],
-        [0, 0, 1, 0, -1, 0],
-        [-1, 0, 0, 1, 0, 0],
-        [-1, -1, 0, -1, 3, 0],
-        [0, 0, -1, 0, -1, 2],
-    ],
-    dtype=float,
-)
 PAPER_X = ["2*sin(3*t + 1)", "cos(2*t + 6)"]
 
 # Robot 2's parameters are robot 1's times 0.9 / 1.1 / 0.95 / 1.05 written as decimals in the
