@@ -40,9 +40,10 @@ from armsync.result import Result, Status
 from armsync.schedule import Schedule, work_indicator
 
 # The explicit solvers run their stages in a plain lax.while_loop rather than diffrax's
-# default checkpointed one, which exists for reverse-mode gradients through the solve (armsync
-# takes none): it traces and lowers 0.2-0.4 s faster for the paper's case and its step is
-# no slower.
+# default checkpointed one, which exists for reverse-mode gradients through the solve: it
+# traces and lowers 0.2-0.4 s faster for the paper's case and its step is no slower.
+# Forward mode (jax.jvp / jacfwd in a few gains, tests/test_forward_mode.py) still works;
+# reverse mode would need the checkpointed loops back.
 SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
     "tsit5": functools.partial(diffrax.Tsit5, scan_kind="lax"),
     "dopri5": functools.partial(diffrax.Dopri5, scan_kind="lax"),
@@ -333,7 +334,7 @@ def _compiled_solver(options: SolverOptions, has_jumps: bool, progress: bool,
             max_steps=options.max_steps,
             throw=False,
             progress_meter=meter,
-            # Plain while loops for the steps too (forward-mode autodiff only), for the
+            # Plain while loops for the steps too (forward-mode derivatives only), for the
             # same reason as the stage loops in SOLVERS.
             adjoint=diffrax.ForwardMode(),
         )
