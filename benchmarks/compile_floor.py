@@ -34,6 +34,21 @@ class _Captured(BaseException):
     """Stops run_scenario once its solve's arguments are captured (only compiles count)."""
 
 
+def timed_compile(fn, *args) -> dict:
+    """Seconds of tracing, lowering and XLA compilation of the jitted ``fn`` at ``args``."""
+    times = {}
+    t = time.perf_counter()
+    traced = fn.trace(*args)
+    times["trace"] = time.perf_counter() - t
+    t = time.perf_counter()
+    lowered = traced.lower()
+    times["lower"] = time.perf_counter() - t
+    t = time.perf_counter()
+    lowered.compile()
+    times["compile"] = time.perf_counter() - t
+    return times
+
+
 def measure(variant: str) -> dict:
     import diffrax
     import jax
@@ -49,17 +64,7 @@ def measure(variant: str) -> dict:
     def capture(fn, *args, key=()):
         captured["args"] = args
         if variant == "armsync":
-            times = {}
-            t = time.perf_counter()
-            traced = fn.trace(*args)
-            times["trace"] = time.perf_counter() - t
-            t = time.perf_counter()
-            lowered = traced.lower()
-            times["lower"] = time.perf_counter() - t
-            t = time.perf_counter()
-            lowered.compile()
-            times["compile"] = time.perf_counter() - t
-            captured["times"] = times
+            captured["times"] = timed_compile(fn, *args)
         raise _Captured
 
     sim.compile_once = capture
@@ -89,18 +94,7 @@ def measure(variant: str) -> dict:
             adjoint=diffrax.ForwardMode(), **kwargs)
         return sol.ys, sol.stats
 
-    fn = jax.jit(solve)
-    times = {}
-    t = time.perf_counter()
-    traced = fn.trace(args, y0, ts, jump_ts)
-    times["trace"] = time.perf_counter() - t
-    t = time.perf_counter()
-    lowered = traced.lower()
-    times["lower"] = time.perf_counter() - t
-    t = time.perf_counter()
-    lowered.compile()
-    times["compile"] = time.perf_counter() - t
-    return times
+    return timed_compile(jax.jit(solve), args, y0, ts, jump_ts)
 
 
 def main():
