@@ -14,10 +14,10 @@ import pytest
 
 from armsync.errors import ScenarioError
 from armsync.graph import Digraph
+from armsync.report.reproduce import PAPER_LAPLACIAN as PAPER_L  # the paper's L_A, as printed
 from armsync.robots.planar import paper_arms
 from armsync.scenario import builtin_names, load_scenario
 from armsync.schedule import AlwaysOn, Explicit, Periodic, RandomAperiodic
-from armsync.report.reproduce import PAPER_LAPLACIAN as PAPER_L  # the paper's L_A, as printed
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
