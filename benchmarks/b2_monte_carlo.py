@@ -32,10 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import baseline as bl  # noqa: E402
 from b1_single_run import REFERENCE_AGREEMENT, TARGET_ERROR, case  # noqa: E402
 
-from armsync.batch import Variation, simulate_batch  # noqa: E402
+from armsync.engine import save_times, simulate_batch  # noqa: E402
 from armsync.scenario import build_control, build_network  # noqa: E402
 from armsync.scenario.run import replace_solver  # noqa: E402
-from armsync.simulate import save_times  # noqa: E402
 from armsync.sweep import parse_vary, plan_sweep, run_sweep  # noqa: E402
 
 

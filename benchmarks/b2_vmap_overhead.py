@@ -25,15 +25,13 @@ import numpy as np  # noqa: E402
 import optimistix as optx  # noqa: E402
 from b1_single_run import case  # noqa: E402
 
-from armsync.batch import _per_run, _run_args  # noqa: E402
+import equinox as eqx  # noqa: E402
+
+from armsync.engine import Problem, jacobian_measures  # noqa: E402
+from armsync.engine.closed_loop import Segment, flat_field  # noqa: E402
+from armsync.engine.layout import flatten, unflatten  # noqa: E402
+from armsync.engine.solve import error_norm  # noqa: E402
 from armsync.scenario import build_control, build_network  # noqa: E402
-from armsync.simulate import (  # noqa: E402
-    _flat_field,
-    _flatten,
-    _jacobian_measures,
-    _nan_is_inf,
-    _unflatten,
-)
 from armsync.sweep import parse_vary, plan_sweep  # noqa: E402
 
 
@@ -50,23 +48,27 @@ def main():
     net, ctl = build_network(sc), build_control(sc)
     n, d = q0.shape[1:]
     st, en = sc.schedule.as_arrays(*sc.t_span)
-    det0 = np.asarray(jax.vmap(lambda q: _jacobian_measures(net.arms, q))(q0))
-    params = np.broadcast_to(np.asarray(sc.desired.params), (b, *np.shape(sc.desired.params)))
-    run_args, axes = _run_args(net, ctl, sc.desired, _per_run(None, np.asarray(ctl.k), b, (n,),
-                               "k"), np.full(b, float(ctl.lam)), np.full(b, float(ctl.c)),
-                               params, np.broadcast_to(st, (b, *st.shape)),
-                               np.broadcast_to(en, (b, *en.shape)), np.sign(det0))
-    y0 = jax.vmap(_flatten)((q0, jnp.zeros_like(q0), jnp.zeros((b, n))))
+    det0 = np.asarray(jax.vmap(lambda q: jacobian_measures(net.arms, q))(q0))
+    # One always-on segment per member (law (28)); only its reference signs differ.
+    segment = Segment(problem=Problem(network=net, control=ctl, desired=sc.desired, starts=st,
+                                      ends=en),
+                      work=jnp.ones(()), in_use=jnp.ones(n, bool),
+                      watched=jnp.full(n, bool(sc.solver.singular_threshold)),
+                      sign=jnp.asarray(np.where(det0 < 0, -1.0, 1.0)))
+    run_args = segment
+    axes = eqx.tree_at(lambda s: s.sign, jax.tree_util.tree_map(lambda _: None, segment), 0,
+                       is_leaf=lambda x: x is None)
+    y0 = jax.vmap(flatten)((q0, jnp.zeros_like(q0), jnp.zeros((b, n))))
     ts = jnp.linspace(*sc.t_span, 1001)
 
     threshold = sc.solver.singular_threshold  # None for the damped inverse: speed watch only
 
-    def margin(t, y, args, **kw):  # as armsync's (simulate._compiled_solver)
-        q, dq, _ = _unflatten(y, n, d)
+    def margin(t, y, args, **kw):  # the speed and singular parts of armsync's (watch.py)
+        q, dq, _ = unflatten(y, n, d)
         speed = 1.0 - jnp.max(jnp.abs(dq)) / sc.solver.speed_limit
         if not threshold:
             return speed
-        det = _jacobian_measures(args.network.arms, q) * args.det_sign
+        det = jacobian_measures(args.problem.network.arms, q) * args.sign
         return jnp.minimum(speed, jnp.min(det) / threshold - 1.0)
 
     events = dict(bisect=diffrax.Event(margin, root_finder=optx.Bisection(rtol=1e-10,
@@ -80,8 +82,8 @@ def main():
         for save_name, saveat in saves.items():
             def solve(a, y, event=event, saveat=saveat):
                 ctrl = diffrax.PIDController(rtol=opts.rtol, atol=opts.rtol * 1e-2,
-                                             norm=_nan_is_inf(optx.rms_norm))
-                sol = diffrax.diffeqsolve(diffrax.ODETerm(_flat_field), diffrax.Dopri8(),
+                                             norm=error_norm("rms"))
+                sol = diffrax.diffeqsolve(diffrax.ODETerm(flat_field), diffrax.Dopri8(),
                                           *sc.t_span, None, y, a, saveat=saveat,
                                           stepsize_controller=ctrl, event=event,
                                           max_steps=100_000, throw=False)

@@ -43,7 +43,7 @@ from armsync.control.pinning import EdgeCoupling, PinningControl  # noqa: E402
 from armsync.desired import paper_trajectory  # noqa: E402
 from armsync.robots.planar import PlanarArm, stack_arms  # noqa: E402
 from armsync.schedule import AlwaysOn  # noqa: E402
-from armsync.simulate import Network, SolverOptions, simulate  # noqa: E402
+from armsync.engine import Network, SolverOptions, simulate  # noqa: E402
 
 
 # lambda_min(c L^S + K) of the paper's Fig. 4 network and gains (the left side of (A1),

@@ -10,8 +10,10 @@ the damped inverse (6 agents). Variants, each adding one part of armsync's solve
 - ``event``: plus a terminating event located by bisection (armsync's is the singularity
   and speed watch);
 - ``event+jumps``: plus the switching instants as jump times of the step-size controller;
-- ``armsync``: ``simulate`` itself (adds Hairer's starting step, the final-state save and
-  the singularity measure in the event).
+- ``armsync``: ``simulate`` itself: the run in segments between the switching instants
+  (one ``diffeqsolve`` inside a while loop), Hairer's starting step and the level checks at
+  each segment's start, the step guard (budget, collapse, passages through det J = 0) and
+  the singularity and trajectory margins in the event.
 
 Prints trace, lower and XLA compile seconds of each, the median over the repeats; the issue's
 target for the whole is 2 s.
@@ -55,7 +57,9 @@ def measure(variant: str) -> dict:
     import jax.numpy as jnp
     import optimistix as optx
 
-    import armsync.simulate as sim
+    import armsync.engine.single as sim
+    from armsync.engine.closed_loop import Segment, flat_field
+    from armsync.engine.options import SOLVERS
     from armsync.scenario import load_scenario, run_scenario
 
     captured = {}
@@ -76,9 +80,14 @@ def measure(variant: str) -> dict:
         sim.compile_once = original
     if variant == "armsync":
         return captured["times"]
-    args, y0, ts, jump_ts = captured["args"]
+    problem, v0, ts, segment_ends, _ = captured["args"]
+    n = problem.network.n_agents
+    # One segment of work time over the whole horizon (the bare programs' field).
+    args = Segment(problem=problem, work=jnp.ones(()), in_use=jnp.ones(n, bool),
+                   watched=jnp.zeros(n, bool), sign=jnp.ones(n))
+    jump_ts = segment_ends[:-1]
 
-    def solve(args, y0, ts, jump_ts):
+    def solve(args, v0, ts, jump_ts):
         kwargs = {}
         if variant != "bare":
             kwargs["event"] = diffrax.Event(
@@ -88,13 +97,13 @@ def measure(variant: str) -> dict:
         if variant == "event+jumps":
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(sim._flat_field), sim.SOLVERS["dopri8"](), ts[0], ts[-1], 1e-4,
-            sim._flatten(y0), args, saveat=diffrax.SaveAt(ts=ts),
+            diffrax.ODETerm(flat_field), SOLVERS["dopri8"](), ts[0], ts[-1], 1e-4,
+            v0, args, saveat=diffrax.SaveAt(ts=ts),
             stepsize_controller=controller, max_steps=100_000, throw=False,
             adjoint=diffrax.ForwardMode(), **kwargs)
         return sol.ys, sol.stats
 
-    return timed_compile(jax.jit(solve), args, y0, ts, jump_ts)
+    return timed_compile(jax.jit(solve), args, v0, ts, jump_ts)
 
 
 def main():

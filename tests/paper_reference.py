@@ -44,7 +44,15 @@ class PaperNetwork:
 
     def inverse_apply(self, jac, v):
         if self.damping is None:
-            return np.linalg.solve(jac, v[..., None])[..., 0]
+            # The explicit 2x2 inverse, so that an agent exactly at a singular configuration
+            # gives a non-finite s_i instead of an exception; such an s_i acts on nothing
+            # (rest time, or an agent that is neither pinned nor coupled) and is set to 0
+            # below, as the paper's u_i = 0 and c(t) = 0 say.
+            det = jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0]
+            with np.errstate(all="ignore"):
+                x0 = (jac[:, 1, 1] * v[:, 0] - jac[:, 0, 1] * v[:, 1]) / det
+                x1 = (jac[:, 0, 0] * v[:, 1] - jac[:, 1, 0] * v[:, 0]) / det
+            return np.stack([x0, x1], axis=1)
         jjt = jac @ np.swapaxes(jac, 1, 2) + self.damping**2 * np.eye(2)
         return np.einsum("nji,nj->ni", jac, np.linalg.solve(jjt, v[..., None])[..., 0])
 
@@ -66,6 +74,7 @@ class PaperNetwork:
         e = x - self.xd(t)
         de = np.einsum("nij,nj->ni", jac, dq) - self.dxd(t)
         s = self.inverse_apply(jac, de + self.lam * e)
+        s = np.where(np.isfinite(s), s, 0.0)
         coupling = -work * self.c * (self.L @ s)
         u = work * self.pinned[:, None] * (
             -self.k[:, None] * s - self.lam * np.einsum("nji,nj->ni", jac, e)
@@ -102,3 +111,61 @@ def integrate_piecewise(rhs, y0, work_intervals, t_eval, *, rtol=1e-12, atol=1e-
         out[inside] = sol.y[:, :n_inside].T
         y = sol.y[:, -1]
     return out
+
+
+def det_jacobians(network: PaperNetwork, y) -> np.ndarray:
+    """(N,) det J_i = l1 l2 sin q2 of every agent at the state y."""
+    q = y[: 2 * network.n].reshape(network.n, 2)
+    return network.lengths[:, 0] * network.lengths[:, 1] * np.sin(q[:, 1])
+
+
+def inverse_in_use(network: PaperNetwork, work: float) -> np.ndarray:
+    """(N,) the agents whose J^{-1} law (9) applies in this mode: pinned, or with an edge
+    while the coupling is on (written from the paper's eqs. (7)-(9), not from armsync)."""
+    off = network.L - np.diag(np.diag(network.L))
+    connected = (np.abs(off).sum(axis=0) + np.abs(off).sum(axis=1)) > 0
+    return (work > 0) & ((network.pinned > 0) | ((network.c > 0) & connected))
+
+
+def integrate_with_watch(network: PaperNetwork, q0, dq0, work_intervals, t0, t1, *,
+                         threshold, rtol=1e-12, atol=1e-12):
+    """DOP853 from switch to switch with scipy's event location: the run stops where a
+    watched agent's sign_i det J_i falls to ``threshold`` (sign_i taken at the segment's
+    start); the other agents' det J_i = 0 crossings are recorded.
+
+    Returns dict(t_end, y_end, stopped_agent (0-based or None), passages=[(t, agent, before)])."""
+    cuts = sorted({t0, t1, *[v for ab in work_intervals for v in ab if t0 < v < t1]})
+    y = np.concatenate([np.ravel(q0), np.ravel(dq0), np.zeros(network.n)])
+    passages = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        mid = 0.5 * (a + b)
+        work = float(any(s <= mid <= e for s, e in work_intervals))
+        watched = inverse_in_use(network, work)
+        sign = np.where(det_jacobians(network, y) < 0, -1.0, 1.0)
+        events = []
+        for i in range(network.n):
+            if watched[i]:
+                def stop(t, yy, w, i=i, s=sign[i]):
+                    return s * det_jacobians(network, yy)[i] - threshold
+                stop.terminal, stop.direction = True, -1
+                events.append(stop)
+            else:
+                def cross(t, yy, w, i=i):
+                    return det_jacobians(network, yy)[i]
+                cross.terminal, cross.direction = False, 0
+                events.append(cross)
+        sol = solve_ivp(network.rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol,
+                        args=(work,), events=events)
+        assert sol.status >= 0, sol.message
+        for i, times in enumerate(sol.t_events):
+            if not watched[i]:
+                for t_cross, y_cross in zip(times, sol.y_events[i]):
+                    # det J_i = l1 l2 sin q2 decreases through 0 if l1 l2 cos q2 dq2 < 0
+                    q2, dq2 = y_cross[2 * i + 1], y_cross[2 * network.n + 2 * i + 1]
+                    passages.append((float(t_cross), i, -float(np.sign(np.cos(q2) * dq2))))
+        y = sol.y[:, -1]
+        if sol.status == 1:
+            stopped = next(i for i, times in enumerate(sol.t_events) if watched[i] and len(times))
+            return dict(t_end=float(sol.t[-1]), y_end=y, stopped_agent=stopped,
+                        passages=sorted(passages))
+    return dict(t_end=t1, y_end=y, stopped_agent=None, passages=sorted(passages))

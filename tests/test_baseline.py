@@ -15,7 +15,7 @@ from armsync.desired import paper_trajectory
 from armsync.robots.planar import paper_arms, stack_arms
 from armsync.scenario import build_control, build_network, load_scenario, run_scenario
 from armsync.scenario.schema import scenario_from_dict
-from armsync.simulate import Network, _Args, closed_loop
+from armsync.engine import Network, Problem, closed_loop
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from baseline import (  # noqa: E402
@@ -34,8 +34,8 @@ X_AGREEMENT = 1e-7
 def engine_rhs(network, control, desired):
     """armsync's closed loop as rhs(t, y_flat, work) -> dy_flat, jitted."""
     n = network.n_agents
-    args = _Args(network=network, control=control, desired=desired, starts=jnp.zeros(0),
-                 ends=jnp.zeros(0), det_sign=jnp.ones(n))
+    args = Problem(network=network, control=control, desired=desired, starts=jnp.zeros(0),
+                   ends=jnp.zeros(0))
     _, unravel = ravel_pytree((jnp.zeros((n, 2)), jnp.zeros((n, 2)), jnp.zeros(n)))
 
     @jax.jit

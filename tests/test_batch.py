@@ -1,4 +1,4 @@
-"""Batched runs (armsync.batch) and sweeps (armsync.sweep): same answers as single runs,
+"""Batched runs (armsync.engine.simulate_batch) and sweeps (armsync.sweep): same answers as single runs,
 per-run statuses, chunked and resumable output."""
 
 import dataclasses
@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from armsync.batch import Variation, simulate_batch
+from armsync.engine import Variation, clear_compiled, jacobian_measures, simulate_batch
 from armsync.errors import ScenarioError, SimulationError
 from armsync.scenario import build_control, build_network, load_scenario, run_scenario
 from armsync.sweep import parse_vary, plan_sweep, run_sweep
@@ -56,18 +56,26 @@ def test_members_equal_single_runs():
 
 
 def test_one_singular_member_does_not_spoil_the_others():
-    # Exact inverse, singular watch on. With c = 8 agent 6 passes det J = 0 at 0.7232 s;
-    # with c = 0 no agent does before 0.74 s (the first singular crossing is at 0.7496 s).
-    sc = short("paper-fig4", t1=0.74)
-    res = batch(sc, Variation(c=np.array([8.0, 0.0])))
-    assert res.status[0].code == "singular" and res.status[0].agent == 6
-    assert res.status[1].code == "ok" and res.t_end[1] == pytest.approx(0.74)
-    assert np.isnan(res.q[0][-1]).all() and np.isfinite(res.q[1]).all()
-    ref = run_scenario(sc)
-    assert ref.status.code == "singular"
-    assert res.t_end[0] == pytest.approx(ref.status.t, abs=1e-9)
-    ok = run_scenario(dataclasses.replace(sc, control=dataclasses.replace(sc.control, c=0.0)))
-    np.testing.assert_allclose(res.q[1], ok.q, atol=BATCH_VS_SINGLE_ATOL)
+    # Exact inverse, singular watch on, to 1.16 s. Member 1 runs the paper's schedule: its
+    # arms pass det J = 0 in the rest (0.6, 1.15) s, which is legal, and it completes.
+    # Member 2 works on [0, 1.1] s: there unpinned agent 6, coupled, is driven to a singular
+    # configuration at 0.7202 s, in work time.
+    sc = short("paper-fig4", t1=1.16)
+    starts, ends = (np.asarray(a) for a in sc.schedule.as_arrays(*sc.t_span))
+    stretched = ends.copy()
+    stretched[0] = 1.1
+    res = batch(sc, Variation(work_starts=np.stack([starts, starts]),
+                              work_ends=np.stack([ends, stretched])))
+    assert res.status[0].code == "ok" and res.t_end[0] == pytest.approx(1.16)
+    assert res.status[1].code == "singular" and res.status[1].agent == 6
+    assert np.isnan(res.q[1][-1]).all() and np.isfinite(res.q[0]).all()
+    ok = run_scenario(sc)
+    np.testing.assert_allclose(res.q[0], ok.q, atol=BATCH_VS_SINGLE_ATOL)
+    from armsync.schedule import Explicit
+
+    alone = run_scenario(dataclasses.replace(sc, schedule=Explicit([[0.0, 1.1], [1.15, 1.8]])))
+    assert alone.status.code == "singular" and alone.status.agent == 6
+    assert res.t_end[1] == pytest.approx(alone.status.t, abs=1e-9)
 
 
 def test_stack_mode_matches_vmap_to_tolerance():
@@ -111,10 +119,8 @@ def test_plan_grid_times_runs_and_redraws_singular_starts():
     np.testing.assert_array_equal(np.unique(plan.columns["control.k"]), [100.0, 200.0])
     k = plan.variation.k
     assert np.all(k[:, ~sc.control.pinned] == 0)
-    from armsync.simulate import _jacobian_measures
-
     arms = build_network(sc).arms
-    dets = np.stack([np.abs(np.asarray(_jacobian_measures(arms, q))) for q in plan.variation.q0])
+    dets = np.stack([np.abs(np.asarray(jacobian_measures(arms, q))) for q in plan.variation.q0])
     assert dets.min() > 10 * sc.solver.singular_threshold
     with pytest.raises(ScenarioError, match="agent 6 is not pinned"):
         plan_sweep(sc, [parse_vary("control.k[6]=1,2")])
@@ -190,11 +196,11 @@ def test_error_norm_from_toml_reaches_the_solver():
 @pytest.mark.parametrize("mode", ["vmap", "stack"])
 def test_metrics_only_batch_gives_the_metrics_of_the_states(mode):
     """Sweeps save only the error, |det J| and effort; their rows must equal those computed
-    from the saved joint angles. The first member stops singular (exact inverse, c = 8) in
-    vmap mode, so the masking of unreached instants is covered too."""
+    from the saved joint angles. The members stop singular at 1.1669 s (exact inverse, after
+    the rest) and at other times, so the masking of unreached instants is covered too."""
     from armsync.sweep.run import chunk_metrics
 
-    sc = short("paper-fig4", t1=0.74)
+    sc = short("paper-fig4", t1=1.3)
     params = np.broadcast_to(np.asarray(sc.desired.params), (2, *np.shape(sc.desired.params)))
     if mode == "vmap":
         var = Variation(c=np.array([8.0, 0.0]), desired_params=params.copy())
@@ -217,9 +223,7 @@ def test_metrics_only_batch_gives_the_metrics_of_the_states(mode):
 def test_a_second_batch_of_the_same_shape_reuses_the_compiled_solve(mode):
     """A sweep worker's later chunks: same shapes, new values -> no compile, and the results
     of a solve compiled afresh."""
-    import armsync.simulate as sim
-
-    sim._EXECUTABLES.clear()  # earlier tests may have compiled this shape
+    clear_compiled()  # earlier tests may have compiled this shape
     sc = short("paper-fig4", t1=0.2, inverse="damped")
     rng = np.random.default_rng(5)
     first = batch(sc, Variation(q0=sc.q0[None] + rng.normal(scale=0.03, size=(2, 6, 2))),
@@ -227,6 +231,6 @@ def test_a_second_batch_of_the_same_shape_reuses_the_compiled_solve(mode):
     q0 = sc.q0[None] + rng.normal(scale=0.03, size=(2, 6, 2))
     second = batch(sc, Variation(q0=q0), mode=mode)
     assert second.timings["compile_s"] < 0.1 < first.timings["compile_s"]
-    sim._EXECUTABLES.clear()
+    clear_compiled()
     fresh = batch(sc, Variation(q0=q0), mode=mode)
     np.testing.assert_array_equal(second.q, fresh.q)

@@ -11,7 +11,6 @@ import tomllib
 from contextlib import redirect_stderr, redirect_stdout
 from importlib import resources
 
-import numpy as np
 import pytest
 import xarray as xr
 
@@ -19,10 +18,15 @@ from armsync.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_STOPPED, main
 
 # metrics.json and result.nc hold the same float64 numbers; only summation order differs.
 CROSS_FILE_RTOL = 1e-12
-# paper-fig4 with the exact inverse stops where agent 6's |det J| reaches 1e-3 (located by
-# bisection to 1e-10 s); 2 ms only allows for solver versions.
-SINGULAR_T = 0.723
+# paper-fig4 with the exact inverse stops where agent 3's |det J| reaches 1e-3 while work
+# time uses its J^-1, 17 ms after work resumed at 1.15 s (located by bisection to 1e-10 s;
+# the passages through det J = 0 in the rest before are legal). 2 ms only allows for solver
+# versions.
+SINGULAR_T = 1.1669
 SINGULAR_T_ATOL = 2e-3
+SINGULAR_AGENT = 3
+PASSAGE_VARIABLES = {"passage_t", "passage_agent", "passage_work", "passage_branch_before",
+                     "passage_branch_after", "passage_inverse_in_use", "passage_count"}
 
 BUILTINS = ["paper-continuous", "paper-fig4", "paper-fig5"]
 
@@ -136,7 +140,7 @@ def test_run_that_stops_singular_exits_1_and_keeps_its_outputs(tmp_path):
     assert code == EXIT_RUN_STOPPED, stdout
     assert sorted(os.listdir(out)) == ["metrics.json", "result.nc"]
     m = read_metrics(out)
-    assert m["status"] == "singular" and m["status_agent"] == 6
+    assert m["status"] == "singular" and m["status_agent"] == SINGULAR_AGENT
     assert m["status_t"] == pytest.approx(SINGULAR_T, abs=SINGULAR_T_ATOL)
     assert m["overall"]["max_error_after_t0"] is None  # stopped before T0 = 5 s
     assert "n/a (stopped before T0)" in stdout
@@ -255,7 +259,8 @@ def test_run_metrics_only_keeps_the_metrics_and_drops_the_trajectory(files, tmp_
                 "min_manipulability"):
         assert b["overall"][key] == pytest.approx(a["overall"][key], rel=CROSS_FILE_RTOL)
     with xr.open_dataset(reduced / "result.nc") as ds:
-        assert {"error", "effort", "manipulability", "work"} == set(ds.data_vars)
+        assert {"error", "effort", "manipulability", "work"} | PASSAGE_VARIABLES == set(
+            ds.data_vars)
     code, _, err = call("run", files["short"], "--out", tmp_path / "x", "--save", "metrics",
                         "--csv", "--quiet")
     assert code == 2 and "--csv needs the trajectory" in err

@@ -41,4 +41,5 @@ def test_duplicate_edges_add_up():
 def test_unsorted_receivers_are_refused():
     with pytest.raises(ValueError, match="receivers must be sorted"):
         EdgeCoupling(senders=jnp.array([0, 1]), receivers=jnp.array([1, 0]),
-                     weights=jnp.ones(2), in_degree=jnp.ones(2), n_agents=2)
+                     weights=jnp.ones(2), in_degree=jnp.ones(2), out_degree=jnp.ones(2),
+                     n_agents=2)

@@ -454,5 +454,5 @@ def test_thousand_agents_bisection_and_greedy(capsys):
     assert _eigmin(LSd, pin.c, k_max * pin.pinned) >= target * (1 - 1e-8)
     rem = minimal_pinning(g, target, c_max=c_max, k_max=k_max, method="remark")
     with capsys.disabled():
-        print(f"\nN = 1000: " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items())
+        print("\nN = 1000: " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items())
               + f"; greedy pins {pin.size}, Remark 4.1 prefix {rem.size}")

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import armsync.simulate as sim
+import armsync.engine.single as sim
 from armsync.scenario import load_scenario, run_scenario
 from armsync.scenario.run import replace_solver
 
@@ -33,13 +33,15 @@ def test_jvp_in_the_coupling_gain_matches_a_central_difference(monkeypatch):
     sc = load_scenario("paper-continuous").with_inverse("damped")
     sc = replace_solver(dataclasses.replace(sc, t_span=(0.0, 1.0)), rtol=1e-10, atol=1e-12)
     run_scenario(sc)
-    solve, (args, y0, ts, jump_ts) = captured["solve"], captured["args"]
+    solve, (problem, v0, ts, segment_ends, limits) = captured["solve"], captured["args"]
 
     def final_angles(c):
-        varied = eqx.tree_at(lambda a: a.control.c, args, c)
-        return solve(varied, y0, ts, jump_ts)[3][0]
+        varied = eqx.tree_at(lambda a: a.control.c, problem, c)
+        # the joint angles: the first N n entries of the flat final state
+        n_angles = problem.network.n_agents * problem.network.n_dof
+        return solve(varied, v0, ts, segment_ends, limits)[2][:n_angles]
 
-    c0 = jnp.asarray(args.control.c, dtype=float)
+    c0 = jnp.asarray(problem.control.c, dtype=float)
     _, tangent = jax.jvp(final_angles, (c0,), (jnp.ones_like(c0),))
     central = (final_angles(c0 + FD_STEP) - final_angles(c0 - FD_STEP)) / (2 * FD_STEP)
     assert np.max(np.abs(central)) > 0.01  # the gain matters: the comparison has content

@@ -27,8 +27,9 @@ def test_matches_diffrax_on_a_bare_ode_term(norm, rtol, atol):
     a = jnp.asarray(-np.diag([1.0, 30.0, 2400.0]) + 0.3 * rng.standard_normal((3, 3)))
     y0 = jnp.asarray([0.4, -1.2, 2.0])
     order = Dopri8().error_order(ODETerm(_linear_field))
-    ours = initial_step(_linear_field, 0.2, y0, a, order=order, rtol=rtol, atol=atol,
-                        norm=norm, t_end=10.0)
+    ours, f0 = initial_step(_linear_field, 0.2, y0, a, order=order, rtol=rtol, atol=atol,
+                            norm=norm, t_end=10.0)
+    np.testing.assert_array_equal(f0, _linear_field(0.2, y0, a))
     theirs = _select_initial_step(ODETerm(_linear_field), 0.2, y0, a,
                                   lambda term, t, y, args: term.vf(t, y, args), order, rtol,
                                   atol, norm)
@@ -37,8 +38,8 @@ def test_matches_diffrax_on_a_bare_ode_term(norm, rtol, atol):
 
 
 def test_is_clipped_to_the_interval():
-    h = initial_step(lambda t, y, a: 0.0 * y, 0.0, jnp.ones(2), None, order=9, rtol=1e-3,
-                     atol=1e-3, norm=optx.rms_norm, t_end=1e-7)
+    h, _ = initial_step(lambda t, y, a: 0.0 * y, 0.0, jnp.ones(2), None, order=9, rtol=1e-3,
+                        atol=1e-3, norm=optx.rms_norm, t_end=1e-7)
     assert float(h) == pytest.approx(1e-7)
 
 
@@ -47,7 +48,7 @@ def test_an_overflowing_trial_state_falls_back_to_the_euler_scale():
         return jnp.where(jnp.all(y == 1.0), -jnp.ones_like(y), jnp.inf)
 
     h = jax.jit(lambda: initial_step(field, 0.0, jnp.ones(3), None, order=9, rtol=1e-6,
-                                     atol=1e-8, norm=optx.rms_norm, t_end=5.0))()
+                                     atol=1e-8, norm=optx.rms_norm, t_end=5.0)[0])()
     sc = 1e-8 + 1e-6
     assert np.isfinite(float(h))
     assert float(h) == pytest.approx(0.01 * (1 / sc) / (1 / sc))
@@ -63,6 +64,6 @@ def test_the_field_is_traced_once():
         return -y
 
     h = jax.jit(lambda: initial_step(field, 0.0, jnp.ones(3), None, order=9, rtol=1e-6,
-                                     atol=1e-8, norm=optx.rms_norm, t_end=5.0))()
+                                     atol=1e-8, norm=optx.rms_norm, t_end=5.0)[0])()
     assert len(traces) == 1
     assert 0 < float(h) <= 5.0

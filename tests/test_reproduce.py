@@ -44,6 +44,31 @@ def test_every_simulated_claim_has_a_number_or_a_stop(report):
         assert ("max error" in c["measured"]) or ("run stops" in c["measured"])
     for name, variants in rep["runs"].items():
         for variant, m in variants.items():
-            if variant == "damped":
+            if variant != "exact":
                 assert variants["exact"]["status"] == "singular"
             assert m["timings"]["compile_s"] >= 0 and m["timings"]["run_s"] > 0
+
+
+def test_damped_reruns_run_under_both_forms_of_the_sliding_variable(report):
+    out, rep = report
+    for name, variants in rep["runs"].items():
+        assert set(variants) == {"exact", "damped", "damped-reference"}, name
+        forms = {v: json.loads((out / name / f"{v}-metrics.json").read_text())
+                 for v in ("damped", "damped-reference")}
+        assert all(m["status"] == "ok" for m in forms.values())
+        # two laws, two answers: they differ, though not by much
+        a, b = (f["overall"]["max_error_after_t0"] for f in forms.values())
+        assert a != b and abs(a - b) < 0.5 * max(a, b)
+
+
+def test_the_exact_runs_stop_where_the_law_uses_a_singular_inverse(report):
+    """The stops are in work time, after legal rest-time passages (listed), not in rest."""
+    out, rep = report
+    text = (out / "reproduce.md").read_text()
+    assert "## Passages through singular configurations" in text
+    for name, variants in rep["runs"].items():
+        m = variants["exact"]
+        assert m["status"] == "singular" and "work time" in m["status_message"], name
+        if name != "paper-continuous":
+            assert m["overall"]["passages"] == 6  # every arm, in the first rest
+            assert all(not p["work"] for p in m["singular_passages"])

@@ -76,11 +76,16 @@ def test_netcdf_variables_and_dimensions(result, netcdf):
         "error": ("time", "agent"), "u": ("time", "agent", "joint"),
         "coupling": ("time", "agent", "joint"), "effort": ("time", "agent"),
         "manipulability": ("time", "agent"), "work": ("time",),
+        "passage_count": ("agent",),
+        **{name: ("passage",) for name in ("passage_t", "passage_agent", "passage_work",
+                                           "passage_branch_before", "passage_branch_after",
+                                           "passage_inverse_in_use")},
     }
     assert set(ds.data_vars) == set(dims)
     for name, d in dims.items():
         assert ds[name].dims == d, name
-    assert dict(ds.sizes) == dict(time=n_t, agent=n_agents, joint=n_dof, task=2)
+    assert dict(ds.sizes) == dict(time=n_t, agent=n_agents, joint=n_dof, task=2,
+                                  passage=len(result.passages))
     np.testing.assert_array_equal(ds["agent"].values, np.arange(1, n_agents + 1))
     np.testing.assert_array_equal(ds["joint"].values, [1, 2])
     np.testing.assert_array_equal(ds["task"].values, [1, 2])

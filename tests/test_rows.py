@@ -12,7 +12,9 @@ from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.desired import Trajectory
 from armsync.robots.planar import PlanarArm, stack_arms
 from armsync.schedule import work_indicator
-from armsync.simulate import Network, _Args, _flat_field, _flatten, _unflatten, closed_loop
+from armsync.engine import Network, Problem, closed_loop
+from armsync.engine.closed_loop import Segment, flat_field
+from armsync.engine.layout import flatten, unflatten
 
 # Same operations in another order and kernel layout: a few ulps of the largest term.
 FIELD_RTOL = 1e-12
@@ -75,9 +77,8 @@ def network_case(n_links, task, inverse, n_agents=7, seed=0):
                                    c=3.0, inverse=inverse, damping=0.05)
     exprs = ["1.2 + 0.3*cos(t)", "0.8 + 0.3*sin(2*t)", "0.4*sin(t)"][: arms.task_dim]
     desired = Trajectory.from_expressions(exprs)
-    args = _Args(network=Network(arms=arms, coupling=coupling), control=control,
-                 desired=desired, starts=jnp.asarray([0.5, 2.0]), ends=jnp.asarray([1.5, 3.0]),
-                 det_sign=jnp.ones(n_agents))
+    args = Problem(network=Network(arms=arms, coupling=coupling), control=control,
+                   desired=desired, starts=jnp.asarray([0.5, 2.0]), ends=jnp.asarray([1.5, 3.0]))
     q = rng.uniform(-np.pi, np.pi, (n_agents, n_links))
     dq = rng.normal(size=(n_agents, n_links))
     return args, (jnp.asarray(q), jnp.asarray(dq), jnp.asarray(rng.uniform(0, 1, n_agents)))
@@ -90,26 +91,33 @@ def test_flat_field_equals_closed_loop(n_links, task, inverse):
     """The solver's field (joint-major flat state, rows, stored intermediates, written row by
     row) is the closed loop of closed_loop() (per-agent arrays), in work and rest time."""
     args, y = network_case(n_links, task, inverse)
-    field = jax.jit(_flat_field)
+    field = jax.jit(flat_field)
     for t in (0.7, 1.7, 2.5):
-        assert bool(work_indicator(t, args.starts, args.ends)) == (t != 1.7)
-        want = np.asarray(_flatten(closed_loop(jnp.asarray(t), y, args)[0]))
-        got = np.asarray(field(jnp.asarray(t), _flatten(y), args))
+        work = work_indicator(t, args.starts, args.ends)
+        assert bool(work) == (t != 1.7)
+        want = np.asarray(flatten(closed_loop(jnp.asarray(t), y, args)[0]))
+        got = np.asarray(field(jnp.asarray(t), flatten(y), segment_of(args, work)))
         np.testing.assert_allclose(got, want, rtol=FIELD_RTOL, atol=FIELD_RTOL * np.abs(want).max())
+
+
+def segment_of(problem, work):
+    n = problem.network.n_agents
+    return Segment(problem=problem, work=jnp.asarray(work, float), in_use=jnp.ones(n, bool),
+                   watched=jnp.zeros(n, bool), sign=jnp.ones(n))
 
 
 def test_flat_state_is_joint_major_and_round_trips():
     q = jnp.arange(10.0).reshape(5, 2)
     dq = -q
-    v = _flatten((q, dq, jnp.arange(5.0)))
+    v = flatten((q, dq, jnp.arange(5.0)))
     np.testing.assert_array_equal(v[:5], q[:, 0])
     np.testing.assert_array_equal(v[5:10], q[:, 1])
     np.testing.assert_array_equal(v[10:15], dq[:, 0])
-    for got, want in zip(_unflatten(v, 5, 2), (q, dq, jnp.arange(5.0)), strict=True):
+    for got, want in zip(unflatten(v, 5, 2), (q, dq, jnp.arange(5.0)), strict=True):
         np.testing.assert_array_equal(got, want)
     batch = jnp.stack([v, 2 * v])
-    np.testing.assert_array_equal(_unflatten(batch, 5, 2)[0][1], 2 * q)
-    np.testing.assert_array_equal(_flatten(_unflatten(batch, 5, 2)), batch)
+    np.testing.assert_array_equal(unflatten(batch, 5, 2)[0][1], 2 * q)
+    np.testing.assert_array_equal(flatten(unflatten(batch, 5, 2)), batch)
 
 
 def test_compiled_field_computes_sin_cos_once():
@@ -117,7 +125,8 @@ def test_compiled_field_computes_sin_cos_once():
     for the cosines (one round-to-nearest each, in the two kernels that store them), not once
     per kernel that reads them (there were 10 before sin/cos were stored)."""
     args, y = network_case(2, "position", "damped", n_agents=50)
-    hlo = jax.jit(_flat_field).lower(jnp.asarray(0.7), _flatten(y), args).compile().as_text()
+    hlo = jax.jit(flat_field).lower(jnp.asarray(0.7), flatten(y),
+                                    segment_of(args, 1.0)).compile().as_text()
     assert hlo.count("round-nearest-even(") == 2
 
 

@@ -3,6 +3,7 @@
 import copy
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from armsync.scenario import build_control, build_network, load_scenario, run_sc
 from armsync.scenario.run import replace_solver
 from armsync.scenario.schema import scenario_from_dict
 from armsync.schedule import AlwaysOn
-from armsync.simulate import Network, SolverOptions, _Args, closed_loop, simulate
+from armsync.engine import Problem, SolverOptions, clear_compiled, closed_loop, simulate
 
 from paper_reference import PaperNetwork, integrate_piecewise
 
@@ -46,6 +47,13 @@ def paper_dict(**changes):
     return data
 
 
+def desired_in_numpy(fn):
+    """x_d or x_d' as a NumPy function of t, compiled once (eagerly it costs ~1 ms a call,
+    most of the reference's right-hand side)."""
+    compiled = jax.jit(lambda t: fn(t))
+    return lambda t: np.asarray(compiled(t))
+
+
 def reference_for(scenario):
     robots = []
     for arm in scenario.arms:
@@ -57,8 +65,7 @@ def reference_for(scenario):
     traj = scenario.desired
     return PaperNetwork(
         robots, scenario.graph.laplacian(), k=spec.k, pinned=spec.pinned, lam=spec.lam,
-        c=spec.c, xd=lambda t: np.asarray(traj.position(jnp.asarray(t))),
-        dxd=lambda t: np.asarray(traj.velocity(jnp.asarray(t))),
+        c=spec.c, xd=desired_in_numpy(traj.position), dxd=desired_in_numpy(traj.velocity),
         damping=spec.damping if spec.inverse == "damped" else None,
     )
 
@@ -70,9 +77,8 @@ SLOW_CIRCLE = ["1.5 + 0.2*cos(t)", "0.9 + 0.2*sin(t)"]
 def test_right_hand_side_matches_paper_formulas(inverse):
     scenario = scenario_from_dict(paper_dict(**{"control.inverse": inverse}))
     ref = reference_for(scenario)
-    args = _Args(network=build_network(scenario), control=build_control(scenario),
-                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0),
-                 det_sign=jnp.ones(scenario.n_agents))
+    args = Problem(network=build_network(scenario), control=build_control(scenario),
+                   desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0))
     rng = np.random.default_rng(0)
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, (6, 2))
@@ -91,9 +97,8 @@ def jax_rhs_for(scenario):
     import jax
     from jax.flatten_util import ravel_pytree
 
-    args = _Args(network=build_network(scenario), control=build_control(scenario),
-                 desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0),
-                 det_sign=jnp.ones(scenario.n_agents))
+    args = Problem(network=build_network(scenario), control=build_control(scenario),
+                   desired=scenario.desired, starts=jnp.zeros(0), ends=jnp.zeros(0))
     n = scenario.n_agents
     template = (jnp.zeros((n, 2)), jnp.zeros((n, 2)), jnp.zeros(n))
     _, unravel = ravel_pytree(template)
@@ -284,11 +289,10 @@ def test_a_first_step_that_overflows_is_shrunk_not_stuck(dt0):
 
 
 def test_error_norm_reads_nan_as_infinite():
-    import optimistix as optx
 
-    from armsync.simulate import _nan_is_inf
+    from armsync.engine.solve import error_norm
 
-    norm = _nan_is_inf(optx.rms_norm)
+    norm = error_norm("rms")
     assert float(norm(jnp.array([1.0, np.nan]))) == np.inf
     assert float(norm(jnp.array([3.0, 4.0]))) == pytest.approx(np.sqrt(12.5))
 
@@ -324,9 +328,7 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
     """The in-process executable cache: same configuration and shapes -> no new compile,
     and the reused executable computes with the new run's values (gain and start), as a
     solve compiled afresh does."""
-    import armsync.simulate as sim
-
-    sim._EXECUTABLES.clear()
+    clear_compiled()
     base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
                                t_span=(0.0, 0.5))
     first = run_scenario(base)
@@ -340,7 +342,7 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
     second = run_scenario(other)
     assert second.timings["compile_reused"] is True
     assert second.timings["compile_s"] < 0.1
-    sim._EXECUTABLES.clear()
+    clear_compiled()
     fresh = run_scenario(other)
     assert fresh.timings["compile_reused"] is False
     np.testing.assert_array_equal(second.q, fresh.q)
@@ -348,11 +350,28 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
 
 
 def test_a_run_of_another_shape_compiles_anew():
-    import armsync.simulate as sim
-
-    sim._EXECUTABLES.clear()  # earlier tests may have compiled these shapes
+    clear_compiled()  # earlier tests may have compiled these shapes
     base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
                                t_span=(0.0, 0.2))
     run_scenario(base)
     longer = run_scenario(dataclasses.replace(base, t_span=(0.0, 0.3)))  # more saved instants
     assert longer.timings["compile_reused"] is False
+
+
+def test_other_tolerances_and_limits_reuse_the_compiled_solve():
+    """Tolerances, the step budget and the stop limits are values of one compiled program
+    (a sweep over them compiles once); only the solver, the error norm and whether the watch
+    is on shape it. The reused program computes as one compiled afresh."""
+    clear_compiled()
+    base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
+                               t_span=(0.0, 0.3), settle_time=0.0)
+    run_scenario(base)
+    other = replace_solver(base, rtol=1e-9, atol=1e-11, speed_limit=50.0, max_steps=10_000,
+                           dt_min=1e-11, desired_limit=1e5)
+    second = run_scenario(other)
+    assert second.timings["compile_reused"] is True
+    clear_compiled()
+    fresh = run_scenario(other)
+    assert fresh.timings["compile_reused"] is False
+    np.testing.assert_array_equal(second.q, fresh.q)
+    assert second.stats == fresh.stats

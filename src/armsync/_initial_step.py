@@ -27,7 +27,9 @@ import jax.numpy as jnp
 
 
 def initial_step(field, t0, y0, args, *, order, rtol, atol, norm, t_end):
-    """First step size [s] for ``field(t, y, args)`` from (t0, y0), at most t_end - t0."""
+    """(first step size [s] for ``field(t, y, args)`` from (t0, y0), at most t_end - t0,
+    and f(t0, y0)). The engine reads the field at t0 for its own checks too, so it is
+    returned rather than evaluated (and traced) a third time."""
     sc = atol + rtol * jnp.abs(y0)
     d0 = norm(y0 / sc)
 
@@ -52,4 +54,4 @@ def initial_step(field, t0, y0, args, *, order, rtol, atol, norm, t_end):
     h1 = jnp.where(max_d <= 1e-15, jnp.maximum(1e-6, 1e-3 * h0), (0.01 / max_d) ** (1.0 / order))
     h = jnp.minimum(100.0 * h0, h1)
     h = jnp.where(jnp.isfinite(h) & (h > 0), h, h0)
-    return jnp.minimum(h, t_end - t0)
+    return jnp.minimum(h, t_end - t0), f0

@@ -113,7 +113,7 @@ def _parser():
 
 
 def _cmd_run(args) -> int:
-    from armsync.report.run_outputs import write_run
+    from armsync.report.run_outputs import format_passages, write_run
     from armsync.scenario import load_scenario, run_scenario
 
     scenario = load_scenario(args.scenario)
@@ -134,6 +134,7 @@ def _cmd_run(args) -> int:
     metrics = write_run(result, args.out, settle_time=settle, csv=args.csv or scenario.csv)
     t = result.timings
     print(f"status: {result.status.code} ({result.status.message})")
+    print(format_passages(result.passages, metrics["overall"]["passages"]))
     print(f"compile {t['compile_s']:.2f} s, run {t['run_s']:.3f} s, "
           f"{result.stats.get('num_steps')} steps")
     o = metrics["overall"]
@@ -179,7 +180,7 @@ def _cmd_show(args) -> int:
                      params=dict(zip(s.desired.param_names, s.desired.params.tolist()))),
         schedule=s.schedule.summary(t0, t1),
         control=dict(law=spec.law, lam=spec.lam, c=spec.c, inverse=spec.inverse,
-                     damping=spec.damping),
+                     damping=spec.damping, sliding=spec.sliding),
         solver=dataclasses.asdict(s.solver),
         simulation=dict(t0=t0, t1=t1, save_dt=s.save_dt, settle_time=s.settle_time),
     )
@@ -206,8 +207,8 @@ def _cmd_show(args) -> int:
         print(f"  {key}: {value}")
     c = info["control"]
     print(f"control: law {c['law']}, lambda = {c['lam']:g}, c = {c['c']:g}, "
-          f"inverse {c['inverse']}" + (f" (mu = {c['damping']:g} m)" if c["inverse"] == "damped"
-                                       else ""))
+          f"inverse {c['inverse']}" + (f" (mu = {c['damping']:g} m, {c['sliding']} form of s)"
+                                       if c["inverse"] == "damped" else ""))
     print("solver: " + ", ".join(f"{k} = {v}" for k, v in info["solver"].items()))
     return EXIT_OK
 

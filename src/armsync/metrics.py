@@ -27,8 +27,10 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
             the horizon.
     Returns:
         ``{"status", "status_message", "settle_time", "transmission_fraction", "overall",
-        "agents": [{...} per agent, numbered from 1]}``. Values that need instants after T0
-        are None when the run stopped before T0.
+        "agents": [{...} per agent, numbered from 1], "singular_passages": [...]}``. Values
+        that need instants after T0 are None when the run stopped before T0.
+        ``singular_passages`` lists the passages through det J_i = 0 where nothing watched
+        them (:attr:`armsync.result.Result.passages`); ``passages`` per agent counts all.
     """
     t0, t1 = result.t_span
     if settle_time is None:
@@ -38,6 +40,8 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
     work_after = after & result.work
     rest_after = after & ~result.work
     effort = result.effort[-1]
+    counts = (np.zeros(result.n_agents, dtype=int) if result.passage_counts is None
+              else np.asarray(result.passage_counts))
     per_agent = []
     for i in range(result.n_agents):
         e = err[:, i]
@@ -54,6 +58,7 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
                 ),
                 control_effort=float(effort[i]),
                 min_manipulability=float(np.min(result.manipulability[:, i])),
+                passages=int(counts[i]),
             )
         )
 
@@ -72,6 +77,7 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         control_effort=float(np.sum(effort)),
         min_manipulability=float(np.min(result.manipulability)),
         min_manipulability_agent=int(np.argmin(np.min(result.manipulability, axis=0))) + 1,
+        passages=int(np.sum(counts)),
     )
     return dict(
         status=result.status.code,
@@ -83,6 +89,7 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         transmission_fraction=float(result.work_fraction),
         overall=overall,
         agents=per_agent,
+        singular_passages=[dict(p) for p in result.passages],
     )
 
 

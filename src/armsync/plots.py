@@ -7,7 +7,6 @@ state), writes the file atomically and returns its path. The format follows the 
 
 from __future__ import annotations
 
-import os
 import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path

@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-STATUS_CODES = ("ok", "singular", "diverged", "max_steps", "failed")
+# "interrupted": a run of a block-diagonal batch ("stack" mode) stopped by another run.
+STATUS_CODES = ("ok", "singular", "diverged", "desired", "stalled", "max_steps", "failed",
+                "interrupted")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +54,12 @@ class Result:
         solver, stats, timings, metadata: what produced the run.
         tracking_error: (T, N) ||x_i - x_d|| when the run saved metrics only
             (``save="metrics"``); q, dq, x, xd, u and coupling are then None.
+        passages: passages of agents through a singular configuration (det J_i = 0) where
+            nothing watched them, in time order: dicts with ``t`` [s], ``agent`` (1-based),
+            ``branch_before`` and ``branch_after`` (the sign of det J_i, +1 or -1),
+            ``work`` (in work time) and ``inverse_in_use`` (the law used J_i^{-1} there,
+            with the watch off). The first ``armsync.engine.guard.LOG_SIZE`` are listed.
+        passage_counts: (N,) every such passage, per agent.
     """
 
     t: np.ndarray
@@ -72,6 +80,8 @@ class Result:
     u: np.ndarray | None = None
     coupling: np.ndarray | None = None
     tracking_error: np.ndarray | None = None
+    passages: list = dataclasses.field(default_factory=list)
+    passage_counts: np.ndarray | None = None
 
     def __post_init__(self):
         if self.x is None and self.tracking_error is None:
@@ -123,6 +133,30 @@ class Result:
                 u=(tnj, self.u, {"units": "N m"}),
                 coupling=(tnj, self.coupling, {"units": "N m"}),
             )
+        p = self.passages
+        coords["passage"] = np.arange(1, len(p) + 1)
+        data.update(
+            passage_t=(("passage",), np.array([r["t"] for r in p], dtype=float),
+                       {"units": "s", "long_name": "time of a passage through det J_i = 0 "
+                                                   "while unwatched"}),
+            passage_agent=(("passage",), np.array([r["agent"] for r in p], dtype=np.int32),
+                           {"long_name": "agent (from 1)"}),
+            passage_branch_before=(("passage",), np.array([r["branch_before"] for r in p],
+                                                          dtype=np.int8),
+                                   {"long_name": "sign of det J_i before"}),
+            passage_branch_after=(("passage",), np.array([r["branch_after"] for r in p],
+                                                         dtype=np.int8),
+                                  {"long_name": "sign of det J_i after"}),
+            passage_work=(("passage",), np.array([r["work"] for r in p], dtype=np.int8),
+                          {"long_name": "1 in work time"}),
+            passage_inverse_in_use=(("passage",),
+                                    np.array([r["inverse_in_use"] for r in p], dtype=np.int8),
+                                    {"long_name": "1 if the law used J_i^-1 (watch off)"}),
+        )
+        if self.passage_counts is not None:
+            data["passage_count"] = (("agent",), np.asarray(self.passage_counts, dtype=np.int32),
+                                     {"long_name": "passages through det J_i = 0 while "
+                                                   "unwatched, all of them"})
         attrs = dict(
             status=self.status.code,
             status_message=self.status.message,

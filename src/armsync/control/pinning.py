@@ -14,6 +14,21 @@ M_i(q_i) ddq_i + C_i(q_i, dq_i) dq_i = coupling_i + u_i.
 J^{-1} is ``"exact"`` (the paper's: a linear solve with J, or the right pseudo-inverse
 J^T (J J^T)^{-1} for a redundant arm) or ``"damped"`` (damped least squares,
 J^T (J J^T + mu^2 I)^{-1}), which stays bounded through singular configurations.
+
+With the exact inverse of a square J the two forms of eq. (6),
+
+    s_i = J_i^{-1} (de_i + lambda e_i)                     ``sliding = "error"``
+    s_i = dq_i - r_i,  r_i = J_i^{-1} (dx_d - lambda e_i)   ``sliding = "reference"`` (eq. (5))
+
+are the same vector. With an inexact inverse J# (damped, or the pseudo-inverse of a
+redundant arm) they are not: they differ by (I - J# J) dq_i, which is small far from a
+singular configuration and of the size of dq_i near one (J# J -> rank deficient). The
+"reference" form keeps the joint velocity in s_i whole, so the feedback -k s_i damps every
+joint motion, the motion the damped inverse cannot see among it.
+
+The law uses J_i^{-1} only where it computes an s_i that something reads
+(:meth:`PinningControl.inverse_in_use`): for a pinned agent in work time, and for an agent
+with an edge while the coupling is on. The singular watch of the engine follows that.
 """
 
 from __future__ import annotations
@@ -28,6 +43,7 @@ from armsync._fastmath import gram_rows, materialize, solve_rows, transpose_time
 from armsync.errors import SimulationError
 
 INVERSES = ("exact", "damped")
+SLIDING_FORMS = ("error", "reference")
 
 
 class EdgeCoupling(eqx.Module):
@@ -43,6 +59,7 @@ class EdgeCoupling(eqx.Module):
     receivers: jnp.ndarray
     weights: jnp.ndarray
     in_degree: jnp.ndarray
+    out_degree: jnp.ndarray
     n_agents: int = eqx.field(static=True)
 
     def __check_init__(self):
@@ -62,12 +79,18 @@ class EdgeCoupling(eqx.Module):
             receivers=jnp.asarray(receivers[order]),
             weights=jnp.asarray(weights[order]),
             in_degree=jnp.asarray(np.bincount(receivers, weights, minlength=n_agents)),
+            out_degree=jnp.asarray(np.bincount(senders, weights, minlength=n_agents)),
             n_agents=int(n_agents),
         )
 
     @classmethod
     def from_digraph(cls, graph) -> EdgeCoupling:
         return cls.from_edges(graph.senders, graph.receivers, graph.weights, graph.n_agents)
+
+    @property
+    def connected(self) -> jnp.ndarray:
+        """(N,) True for an agent with an in- or out-edge: its s_i enters some coupling."""
+        return (self.in_degree > 0) | (self.out_degree > 0)
 
     def consensus(self, s: jnp.ndarray) -> jnp.ndarray:
         """sum_j a_ij (s_j - s_i) = (A s)_i - d_i s_i for every agent i, eq. (8); ``s`` has
@@ -94,6 +117,7 @@ class PinningControl(eqx.Module):
         c: coupling strength c >= 0 in work time.
         inverse: ``"exact"`` or ``"damped"``.
         damping: mu [m] of the damped inverse (ignored for ``"exact"``).
+        sliding: ``"error"`` or ``"reference"``, the form of eq. (6) (module docstring).
     """
 
     k: jnp.ndarray
@@ -102,15 +126,20 @@ class PinningControl(eqx.Module):
     c: jnp.ndarray
     damping: jnp.ndarray
     inverse: str = eqx.field(static=True, default="exact")
+    sliding: str = eqx.field(static=True, default="error")
 
     @classmethod
-    def build(cls, *, k, pinned, lam, c, inverse="exact", damping=0.0) -> PinningControl:
+    def build(cls, *, k, pinned, lam, c, inverse="exact", damping=0.0,
+              sliding="error") -> PinningControl:
         pinned = np.asarray(pinned, dtype=float)
         k = np.broadcast_to(np.asarray(k, dtype=float), pinned.shape)
         if inverse not in INVERSES:
             raise SimulationError(f"inverse = {inverse!r}: expected one of {', '.join(INVERSES)}")
         if inverse == "damped" and not damping > 0:
             raise SimulationError(f"damping = {damping!r}: the damped inverse needs damping > 0")
+        if sliding not in SLIDING_FORMS:
+            raise SimulationError(f"sliding = {sliding!r}: expected one of "
+                                  f"{', '.join(SLIDING_FORMS)}")
         return cls(
             k=jnp.asarray(k),
             pinned=jnp.asarray(pinned),
@@ -118,7 +147,20 @@ class PinningControl(eqx.Module):
             c=jnp.asarray(float(c)),
             damping=jnp.asarray(float(damping)),
             inverse=inverse,
+            sliding=sliding,
         )
+
+    def inverse_in_use(self, work, coupling: EdgeCoupling) -> jnp.ndarray:
+        """(N,) bool: agents whose J_i^{-1} enters the right-hand side at work flag ``work``.
+
+        s_i is computed for every agent, but it acts only through u_i = -k_i s_i (a pinned
+        agent in work time) and through the coupling c(t) sum_j a_ij (s_j - s_i), which
+        reads s_i when agent i has an in- or out-edge and c(t) = c > 0 (work time). In rest
+        time nothing reads it: the plant is M ddq + C dq = 0 (eq. (12)).
+        """
+        on = jnp.asarray(work) > 0
+        coupled = (self.c > 0) & coupling.connected
+        return on & ((self.pinned > 0) | coupled)
 
     def solve_jacobian(self, jac, v):
         """J^{-1} v (exact, pseudo- or damped inverse) on rows: ``jac`` is m lists of n
@@ -133,12 +175,13 @@ class PinningControl(eqx.Module):
             return solve_rows(jac, v)
         return transpose_times_rows(jac, solve_rows(gram_rows(jac), v))
 
-    def torques(self, work, x, dx, jac, xd, dxd, coupling: EdgeCoupling, unit=None):
+    def torques(self, work, x, dx, dq, jac, xd, dxd, coupling: EdgeCoupling, unit=None):
         """Coupling and control torques of all agents at one instant, on rows.
 
         Args:
             work: scalar bool/float, 1 in work time and 0 in rest time.
             x, dx: lists of m arrays of shape (N,): end-effector positions and velocities.
+            dq: list of n arrays of shape (N,): joint velocities (the "reference" form).
             jac: m lists of n arrays of shape (N,): the Jacobians.
             xd, dxd: (m,) desired position and velocity.
             unit: if given, s is computed once and stored
@@ -148,14 +191,21 @@ class PinningControl(eqx.Module):
         """
         m, n = len(jac), len(jac[0])
         e = [x[i] - xd[i] for i in range(m)]
-        s = self.solve_jacobian(jac, [dx[i] - dxd[i] + self.lam * e[i] for i in range(m)])
+        if self.sliding == "reference":
+            r = self.solve_jacobian(jac, [dxd[i] - self.lam * e[i] for i in range(m)])
+            s = [dq[j] - r[j] for j in range(n)]
+        else:
+            s = self.solve_jacobian(jac, [dx[i] - dxd[i] + self.lam * e[i] for i in range(m)])
         if unit is not None:
             stored = materialize(jnp.stack(s), unit)
             s = [stored[j] for j in range(n)]
-        work = jnp.asarray(work, dtype=e[0].dtype)
-        tau_coupling = [(work * self.c) * coupling.consensus(sj) for sj in s]
-        gain = work * self.pinned * self.k
-        stiffness = work * self.pinned * self.lam
+        # Where, not a product with the work flag: a term the law does not apply must not
+        # reach the plant even where it is not finite (the exact inverse at a singular
+        # configuration in rest time, or of an agent nothing reads).
+        on = jnp.asarray(work) > 0
+        coupled = on & (self.c > 0) & coupling.connected
+        tau_coupling = [jnp.where(coupled, self.c * coupling.consensus(sj), 0.0) for sj in s]
+        pinned = on & (self.pinned > 0)
         jt_e = transpose_times_rows(jac, e)
-        u = [-gain * s[j] - stiffness * jt_e[j] for j in range(n)]
+        u = [jnp.where(pinned, -self.k * s[j] - self.lam * jt_e[j], 0.0) for j in range(n)]
         return tau_coupling, u, s

@@ -974,7 +974,7 @@ def _precheck(prob: _Problem) -> None:
         if short.size:
             i = short[np.argmin(bound[short])]
             cpart = f" + {cname}*l_ii = {kc[i]:.6g} + {cc:.6g}*{d[i]:.6g}" if cc is not None else \
-                f" (zero in-degree, l_ii = 0)"
+                " (zero in-degree, l_ii = 0)"
             raise _Infeasible(
                 f"agent {i + 1} is pinned but lambda_min <= k_i + c*l_ii <= {kname}{cpart} = "
                 f"{bound[i]:.6g} < target = {t:.6g}", agent=int(i) + 1)

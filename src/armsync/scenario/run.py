@@ -4,26 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from armsync.control.pinning import EdgeCoupling, PinningControl
+from armsync.engine import simulate
 from armsync.result import Result
-from armsync.robots.planar import stack_arms
-from armsync.scenario.schema import Scenario
-from armsync.simulate import Network, simulate
+from armsync.scenario.schema import Scenario, build_control, build_network
 from armsync.versions import versions
-
-
-def build_network(scenario: Scenario) -> Network:
-    return Network(
-        arms=stack_arms(scenario.arms), coupling=EdgeCoupling.from_digraph(scenario.graph)
-    )
-
-
-def build_control(scenario: Scenario) -> PinningControl:
-    spec = scenario.control
-    return PinningControl.build(
-        k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
-        inverse=spec.inverse, damping=spec.damping,
-    )
 
 
 def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
@@ -36,6 +20,7 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         law=spec.law,
         inverse=spec.inverse,
         damping=spec.damping if spec.inverse == "damped" else None,
+        sliding=spec.sliding,
         lam=spec.lam,
         c=spec.c,
         k=spec.k.tolist(),
@@ -43,7 +28,7 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         schedule=scenario.schedule.summary(*scenario.t_span),
         settle_time=scenario.settle_time,
         versions=versions(),
-        label=f"{scenario.name} ({spec.inverse} inverse)",
+        label=label(scenario),
     )
     return simulate(
         build_network(scenario),
@@ -59,6 +44,14 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         progress=progress,
         metadata=metadata,
     )
+
+
+def label(scenario: Scenario) -> str:
+    """``name (exact inverse)``; an inexact inverse names its sliding form too."""
+    spec = scenario.control
+    if spec.inverse == "exact":
+        return f"{scenario.name} (exact inverse)"
+    return f"{scenario.name} ({spec.inverse} inverse, {spec.sliding} form of s)"
 
 
 def replace_solver(scenario: Scenario, **changes) -> Scenario:

@@ -16,13 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from armsync.control.pinning import INVERSES
+from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling, PinningControl
 from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
-from armsync.robots.planar import TASK_SPACES, PlanarArm
+from armsync.robots.planar import TASK_SPACES, PlanarArm, stack_arms
 from armsync.schedule import AlwaysOn, Schedule, schedule_from_dict
-from armsync.simulate import ERROR_NORMS, SAVE_MODES, SOLVERS, SolverOptions
+from armsync.engine import (ERROR_NORMS, SAVE_MODES, SOLVERS, Network, SolverOptions,
+                            singular_start)
+from armsync.engine.single import first_work_flag, segment_ends
 
 LAWS = ("intermittent", "continuous")
 BUILTIN_PACKAGE = "armsync.scenario.builtin"
@@ -34,9 +36,10 @@ _ROBOT_KEYS = {"kind", "link_lengths", "link_masses", "com_distances", "inertias
 _AGENT_KEYS = {"robot", "q0", "dq0"}
 _GRAPH_KEYS = {"edges", "adjacency", "laplacian"}
 _DESIRED_KEYS = {"x", "params"}
-_CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "damping"}
+_CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "damping",
+                 "sliding"}
 _SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshold",
-                "speed_limit", "error_norm"}
+                "speed_limit", "desired_limit", "dt_min", "error_norm"}
 _SIMULATION_KEYS = {"t0", "t1"}
 _OUTPUT_KEYS = {"save_dt", "settle_time", "csv", "save"}
 _DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
@@ -64,6 +67,7 @@ class ControlSpec:
     pinned: np.ndarray
     inverse: str
     damping: float
+    sliding: str = "error"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,21 +116,28 @@ class Scenario:
     def n_agents(self) -> int:
         return len(self.arms)
 
-    def with_inverse(self, inverse: str, damping: float | None = None) -> Scenario:
-        """The same scenario with another Jacobian inverse (e.g. the damped fallback).
+    def with_inverse(self, inverse: str, damping: float | None = None,
+                     sliding: str | None = None) -> Scenario:
+        """The same scenario with another Jacobian inverse (e.g. the damped fallback) and,
+        optionally, another form of the sliding variable (``control.sliding``).
 
         The singular watch follows the inverse's default (on for exact, off for damped)
         unless the scenario file set ``solver.singular_threshold`` itself.
         """
         if inverse not in INVERSES:
             raise ScenarioError(f"control.inverse = {inverse!r}: expected one of {INVERSES}")
+        sliding = self.control.sliding if sliding is None else sliding
+        if sliding not in SLIDING_FORMS:
+            raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
+                                f"{SLIDING_FORMS}")
         damping = self.control.damping if damping is None else float(damping)
         solver = self.solver
         if "singular_threshold" not in self.raw.get("solver", {}):
             solver = dataclasses.replace(solver, singular_threshold=_default_threshold(inverse))
         return dataclasses.replace(
             self,
-            control=dataclasses.replace(self.control, inverse=inverse, damping=damping),
+            control=dataclasses.replace(self.control, inverse=inverse, damping=damping,
+                                        sliding=sliding),
             solver=solver,
         )
 
@@ -279,7 +290,7 @@ def _build(data: dict, source_name: str) -> Scenario:
                             "keeps only the errors")
 
     design = _design(data)
-    _check_initial_jacobians(arms, q0, solver, control.inverse)
+    _check_initial_jacobians(arms, graph, control, schedule, q0, solver, (t0, t1))
     return Scenario(
         name=name, description=description, robot_names=robot_names, arms=tuple(arms),
         q0=q0, dq0=dq0, graph=graph, desired=desired, schedule=schedule, control=control,
@@ -474,7 +485,11 @@ def _control(data, graph: Digraph) -> ControlSpec:
     if inverse not in INVERSES:
         raise ScenarioError(f"control.inverse = {inverse!r}: expected one of {INVERSES}")
     damping = _number(c, "damping", "control", default=DEFAULT_DAMPING, gt=0)
-    return ControlSpec(law, lam, coupling, k * mask, mask, inverse, damping)
+    sliding = c.get("sliding", "error")
+    if sliding not in SLIDING_FORMS:
+        raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
+                            f"{', '.join(SLIDING_FORMS)}")
+    return ControlSpec(law, lam, coupling, k * mask, mask, inverse, damping, sliding)
 
 
 def _schedule(data, law: str) -> Schedule:
@@ -507,10 +522,14 @@ def _solver(data, inverse: str) -> SolverOptions:
         kwargs["dt0"] = _number(s, "dt0", "solver", gt=0)
     if "max_steps" in s:
         ms = s["max_steps"]
-        if isinstance(ms, bool) or not isinstance(ms, int) or ms < 1:
-            raise ScenarioError(f"solver.max_steps = {ms!r}: expected a positive integer")
+        if isinstance(ms, bool) or not isinstance(ms, int) or not 1 <= ms < 2**31:
+            raise ScenarioError(f"solver.max_steps = {ms!r}: expected a positive integer "
+                                f"below 2**31")
         kwargs["max_steps"] = ms
     kwargs["speed_limit"] = _number(s, "speed_limit", "solver", default=defaults.speed_limit, gt=0)
+    kwargs["desired_limit"] = _number(s, "desired_limit", "solver",
+                                      default=defaults.desired_limit, gt=0)
+    kwargs["dt_min"] = _number(s, "dt_min", "solver", default=defaults.dt_min, gt=0)
     norm = s.get("error_norm", defaults.error_norm)
     if norm not in ERROR_NORMS:
         raise ScenarioError(f"solver.error_norm = {norm!r}: expected one of "
@@ -528,18 +547,38 @@ def _default_threshold(inverse: str) -> float | None:
     return SolverOptions().singular_threshold if inverse == "exact" else None
 
 
-def _check_initial_jacobians(arms, q0, solver: SolverOptions, inverse: str):
-    th = solver.singular_threshold
-    for i, (arm, q) in enumerate(zip(arms, q0)):
-        jac = np.asarray(arm.jacobian(q))
-        manip = (
-            abs(np.linalg.det(jac))
-            if jac.shape[0] == jac.shape[1]
-            else math.sqrt(abs(np.linalg.det(jac @ jac.T)))
+def build_network(scenario: Scenario) -> Network:
+    """The engine's network (stacked arms, edge list) of a scenario."""
+    return _network(scenario.arms, scenario.graph)
+
+
+def build_control(scenario: Scenario) -> PinningControl:
+    """The engine's law of a scenario."""
+    return _law(scenario.control)
+
+
+def _network(arms, graph: Digraph) -> Network:
+    return Network(arms=stack_arms(arms), coupling=EdgeCoupling.from_digraph(graph))
+
+
+def _law(spec: ControlSpec) -> PinningControl:
+    return PinningControl.build(k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
+                                inverse=spec.inverse, damping=spec.damping,
+                                sliding=spec.sliding)
+
+
+def _check_initial_jacobians(arms, graph, control: ControlSpec, schedule, q0,
+                             solver: SolverOptions, t_span):
+    """Refuse a start where the law uses an agent's J^-1 at a singular configuration
+    (:func:`armsync.engine.singular_start`); elsewhere a singular start is legal."""
+    t0, t1 = t_span
+    ends = segment_ends(schedule, t0, t1)
+    for i, manip in singular_start(_network(arms, graph), _law(control),
+                                   first_work_flag(schedule, t0, ends), q0, solver,
+                                   control.inverse):
+        raise ScenarioError(
+            f"agents[{i + 1}].q0 = {q0[i].tolist()}: the Jacobian is singular there "
+            f"(|det J| = {manip:.3g}, threshold {solver.singular_threshold or 0:g}) and the "
+            "law uses its inverse at t0; choose a configuration away from a stretched or "
+            "folded arm"
         )
-        if (th and manip <= th) or (inverse == "exact" and manip == 0.0):
-            raise ScenarioError(
-                f"agents[{i + 1}].q0 = {q.tolist()}: the Jacobian is singular there "
-                f"(|det J| = {manip:.3g}, threshold {th or 0:g}); choose a configuration "
-                "away from a stretched or folded arm"
-            )

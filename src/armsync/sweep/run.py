@@ -1,6 +1,6 @@
 """Run a sweep: expand ``--vary`` specs into a batch, solve it in chunks, write Parquet.
 
-Every chunk is one vmapped solve (:func:`armsync.batch.simulate_batch`) of ``chunk_size``
+Every chunk is one vmapped solve (:func:`armsync.engine.simulate_batch`) of ``chunk_size``
 runs; its rows (the varied values, the metrics, the status) are written atomically to
 ``OUT/chunks/chunk-NNNNN.parquet`` as soon as it is done, so an interrupted sweep resumes
 where it stopped (``sweep.json`` records what the folder holds; a different sweep in the
@@ -25,14 +25,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync.batch import Variation, simulate_batch
+from armsync.engine import Variation, jacobian_measures, simulate_batch
 from armsync.errors import ScenarioError
 from armsync.metrics import json_safe
 from armsync.result import _atomic_write, write_text_atomic
 from armsync.scenario import build_control, build_network, scenario_from_dict
 from armsync.scenario.schema import Scenario
 from armsync.schedule import RandomAperiodic
-from armsync.simulate import _jacobian_measures
 from armsync.sweep.spec import Vary, draw, grid_points, indexed_gain, indexed_state, param_name
 from armsync.versions import versions
 
@@ -144,7 +143,7 @@ def _redraw_singular(scenario, varies, q0, rng) -> int:
     """Redraw random initial angles whose |det J| is within START_MARGIN of the threshold."""
     th = (scenario.solver.singular_threshold or 1e-3) * START_MARGIN
     arms = build_network(scenario).arms
-    measure = jax.jit(jax.vmap(lambda q: jnp.abs(_jacobian_measures(arms, q))))
+    measure = jax.jit(jax.vmap(lambda q: jnp.abs(jacobian_measures(arms, q))))
     redrawn = 0
     q_varies = [v for v in varies if _draws_q0(v)]
     for _ in range(100):
@@ -218,6 +217,7 @@ def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, 
         worst_agent_after_t0=np.where(has_after, worst, -1),
         rms_error_after_t0=np.where(has_after, rms_after, np.nan),
         final_error=final, control_effort=effort, min_manipulability=min_det,
+        passages=np.asarray(batch.passage_counts).sum(axis=1),
     )
 
 
@@ -230,7 +230,7 @@ def _errors_from_states(scenario: Scenario, batch, variation: Variation):
         x = jax.vmap(lambda qt: jax.vmap(lambda arm, qi: arm.position(qi))(arms, qt))(q)
         d = eqx.tree_at(lambda tr: tr.params, desired, params)
         xd = jax.vmap(d.position)(t)
-        det = jax.vmap(lambda qt: jnp.abs(_jacobian_measures(arms, qt)))(q)
+        det = jax.vmap(lambda qt: jnp.abs(jacobian_measures(arms, qt)))(q)
         return jnp.linalg.norm(x - xd[:, None, :], axis=-1), det
 
     err, det = jax.jit(jax.vmap(per_run))(jnp.nan_to_num(jnp.asarray(batch.q)),
@@ -323,7 +323,7 @@ def effective_raw(scenario: Scenario) -> dict:
     control.update({"law": ctl.law, "lambda": float(ctl.lam), "c": float(ctl.c),
                     "pinned": [int(i) + 1 for i in np.flatnonzero(ctl.pinned)],
                     "k": [float(v) for v in ctl.k], "inverse": ctl.inverse,
-                    "damping": float(ctl.damping)})
+                    "damping": float(ctl.damping), "sliding": ctl.sliding})
     raw["control"] = control
     raw["simulation"] = {"t0": float(scenario.t_span[0]), "t1": float(scenario.t_span[1])}
     output = dict(raw.get("output", {}))

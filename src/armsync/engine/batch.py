@@ -1,0 +1,363 @@
+"""Many variants of one network in one compiled, vmapped solve.
+
+Every run of a batch shares the network's shape (agents, links, edges) and the number of
+switching instants of its schedule; anything else may differ per run: initial conditions,
+gains k_i, lambda, c, parameters of the desired trajectory, the work intervals. Each run
+keeps its own adaptive step size and its own status (diffrax's loop under ``jax.vmap``
+steps every member until all are done; a member that stopped is frozen), so one singular or
+diverging member does not spoil the others.
+
+Two ways to put the runs on the CPU are offered, for comparison (benchmarks/B2):
+``mode="vmap"`` (one while loop over the batch, per-member steps) and ``mode="stack"`` (the
+runs as one block-diagonal network of B N agents with a max-norm error estimate so that no
+run's error is averaged away; one step size for all).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armsync.control.pinning import EdgeCoupling, PinningControl
+from armsync.engine.closed_loop import Network, Problem
+from armsync.engine.layout import flatten, unflatten
+from armsync.engine.options import SAVE_MODES, SolverOptions
+from armsync.engine.single import passage_records, save_times, singular_start
+from armsync.engine.solve import compile_once, compiled_solver, save_window
+from armsync.engine.status import TIE, diagnosis_dict, status_of
+from armsync.errors import SimulationError
+from armsync.result import Status
+from armsync.schedule import Schedule
+
+VARIABLE_FIELDS = ("q0", "dq0", "k", "lam", "c", "desired_params", "work_starts",
+                   "work_ends")
+MODES = ("vmap", "stack")
+
+
+@dataclasses.dataclass(frozen=True)
+class Variation:
+    """Per-run values, each with a leading run axis of the same length B (None: shared).
+
+    Attributes:
+        q0, dq0: (B, N, n) initial joint angles and speeds.
+        k: (B, N) gains (0 for unpinned agents); lam, c: (B,).
+        desired_params: (B, P) values of the desired trajectory's named parameters.
+        work_starts, work_ends: (B, S) work intervals (as ``Schedule.as_arrays``), the same
+            S for every run; the switching instants are their finite entries.
+    """
+
+    q0: np.ndarray | None = None
+    dq0: np.ndarray | None = None
+    k: np.ndarray | None = None
+    lam: np.ndarray | None = None
+    c: np.ndarray | None = None
+    desired_params: np.ndarray | None = None
+    work_starts: np.ndarray | None = None
+    work_ends: np.ndarray | None = None
+
+    @property
+    def n_runs(self) -> int:
+        sizes = {np.shape(getattr(self, f))[0] for f in VARIABLE_FIELDS
+                 if getattr(self, f) is not None}
+        if len(sizes) > 1:
+            raise SimulationError(f"variation fields have different run counts {sorted(sizes)}")
+        if not sizes:
+            raise SimulationError("variation: no field is varied")
+        return sizes.pop()
+
+    def take(self, index) -> Variation:
+        """The runs at ``index`` (a slice or an index array)."""
+        return Variation(**{f: None if getattr(self, f) is None else
+                            np.asarray(getattr(self, f))[index] for f in VARIABLE_FIELDS})
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchResult:
+    """Saved values (on the coarse grid ``t``) and the outcome of every run.
+
+    Attributes:
+        t: (T,) saved instants, shared by all runs.
+        q, dq: (B, T, N, n) (None with ``save="metrics"``); effort: (B, T, N).
+        error, manipulability: (B, T, N) ||x_i - x_d|| and |det J_i| with
+            ``save="metrics"`` (None otherwise). Instants after a run stopped are NaN.
+        t_end: (B,) where each run stopped; status: list of Status, one per run.
+        num_steps: (B,) accepted + rejected steps of each run.
+        timings: compile_s, run_s (whole batch), per_run_s.
+        passages: per run, the logged passages through det J = 0 while unwatched (as
+            :attr:`armsync.result.Result.passages`; in ``"stack"`` mode the runs share one
+            log, so a run may list fewer than it had); passage_counts: (B, N) all of them.
+    """
+
+    t: np.ndarray
+    q: np.ndarray | None
+    dq: np.ndarray | None
+    effort: np.ndarray
+    t_end: np.ndarray
+    status: list
+    num_steps: np.ndarray
+    timings: dict
+    mode: str
+    error: np.ndarray | None = None
+    manipulability: np.ndarray | None = None
+    passages: list | None = None
+    passage_counts: np.ndarray | None = None
+
+
+def simulate_batch(
+    network: Network,
+    control: PinningControl,
+    schedule: Schedule,
+    desired,
+    t_span: tuple[float, float],
+    variation: Variation,
+    *,
+    q0,
+    dq0,
+    solver: SolverOptions = SolverOptions(),
+    save_dt: float = 0.01,
+    mode: str = "vmap",
+    save: str = "trajectory",
+) -> BatchResult:
+    """Simulate B variants of one scenario in one compiled solve.
+
+    ``q0``/``dq0`` are the shared initial conditions, used where ``variation`` does not set
+    them. The shared ``schedule`` gives the work intervals unless ``variation`` sets
+    ``work_starts``/``work_ends``. Returns states on the ``save_dt`` grid (``save =
+    "trajectory"``, B T N (2n + 1) floats) or only the per-agent error, |det J| and effort
+    (``save="metrics"``, B T N 3 floats; what :func:`armsync.sweep.chunk_metrics` needs).
+    Each run stops by the rule of a single run (:mod:`armsync.engine.status`). Chunk large
+    batches (``armsync.sweep.run_sweep`` does).
+    """
+    if mode not in MODES:
+        raise SimulationError(f"mode = {mode!r}: expected one of {', '.join(MODES)}")
+    if save not in SAVE_MODES:
+        raise SimulationError(f"save = {save!r}: expected one of {', '.join(SAVE_MODES)}")
+    t0, t1 = (float(v) for v in t_span)
+    if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+        raise SimulationError(f"t_span = {t_span!r}: expected finite t0 < t1")
+    b = variation.n_runs
+    n_agents, n_dof = network.n_agents, network.n_dof
+    q0b = _per_run(variation.q0, q0, b, (n_agents, n_dof), "q0")
+    dq0b = _per_run(variation.dq0, dq0, b, (n_agents, n_dof), "dq0")
+    starts, ends = schedule.as_arrays(t0, t1)
+    sb = _per_run(variation.work_starts, starts, b, starts.shape, "work_starts")
+    eb = _per_run(variation.work_ends, ends, b, ends.shape, "work_ends")
+    seg_ends = _segment_ends(sb, eb, t0, t1)
+    kb = _per_run(variation.k, np.asarray(control.k), b, (n_agents,), "k")
+    lamb = _per_run(variation.lam, float(control.lam), b, (), "lam")
+    cb = _per_run(variation.c, float(control.c), b, (), "c")
+    pb = _per_run(variation.desired_params, np.asarray(desired.params), b,
+                  np.shape(desired.params), "desired_params")
+    for r in range(b):
+        mid = 0.5 * (t0 + seg_ends[r, 0])
+        work0 = float(np.any((sb[r] <= mid) & (mid <= eb[r])))
+        law = eqx.tree_at(lambda c: (c.k, c.c), control, (jnp.asarray(kb[r]),
+                                                          jnp.asarray(cb[r])))
+        for i, manip in singular_start(network, law, work0, q0b[r], solver, control.inverse):
+            raise SimulationError(f"run {r + 1}, agent {i + 1} starts singular where the law "
+                                  f"uses its J^-1: |det J| = {manip:.3g} <= threshold "
+                                  f"{solver.singular_threshold or 0:g}")
+    ts = save_times(t0, t1, save_dt)
+    v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents)))))
+    laws = (kb, lamb, cb, pb, sb, eb)
+    if mode == "vmap":
+        out, compile_s, run_s = _solve_vmap(network, control, desired, solver, ts, v0, laws,
+                                            seg_ends, save)
+    else:
+        out, compile_s, run_s = _solve_stacked(network, control, desired, solver, ts, v0, laws,
+                                               seg_ends, save)
+    ys, v_end, steps, passages, diag = out
+    expressions = getattr(desired, "expressions", None)
+    statuses = [status_of(_run_of(diag, r), solver, inverse=control.inverse, t1=t1,
+                          expressions=expressions) for r in range(b)]
+    if mode == "stack":
+        statuses = _stacked_statuses(statuses, diag, solver)
+    t_end = np.asarray(diag["t"], dtype=float)
+    if save == "trajectory":
+        q, dq, effort = (np.asarray(a) for a in unflatten(jnp.asarray(ys), n_agents, n_dof))
+        series = dict(q=q, dq=dq, effort=effort)
+    else:
+        err, manip, effort = ys
+        series = dict(q=None, dq=None, effort=effort, error=err, manipulability=manip)
+    records = [passage_records(passages, t_end[r], run=r) for r in range(b)]
+    return BatchResult(t=np.asarray(ts), t_end=t_end, status=statuses, num_steps=steps,
+                       mode=mode, passages=records, passage_counts=np.asarray(passages.counts),
+                       timings=dict(compile_s=compile_s, run_s=run_s, per_run_s=run_s / b),
+                       **series)
+
+
+def _per_run(value, shared, b, shape, name):
+    if value is None:
+        return np.broadcast_to(np.asarray(shared, dtype=float), (b, *shape)).copy()
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (b, *shape):
+        raise SimulationError(f"variation.{name} has shape {arr.shape}; expected "
+                              f"{(b, *shape)} (runs first)")
+    if name not in ("work_starts", "work_ends") and not np.all(np.isfinite(arr)):
+        raise SimulationError(f"variation.{name} has non-finite entries")
+    return arr
+
+
+def _segment_ends(starts, ends, t0, t1):
+    """(B, J + 1): each run's switching instants strictly inside (t0, t1), then t1; the same
+    J for every run."""
+    rows = []
+    for s, e in zip(starts, ends, strict=True):
+        pts = np.unique(np.concatenate([s[np.isfinite(s)], e[np.isfinite(e)]]))
+        rows.append(np.append(pts[(pts > t0) & (pts < t1)], t1))
+    sizes = {r.size for r in rows}
+    if len(sizes) > 1:
+        raise SimulationError(
+            f"the runs' schedules have different numbers of switching instants in the horizon "
+            f"({sorted(s - 1 for s in sizes)}); a batch needs the same number (vary the "
+            "intervals, not their count)")
+    return np.stack(rows)
+
+
+def _problems(network, control, desired, laws):
+    """One Problem with a leading run axis on every per-run leaf, and its vmap axes."""
+    kb, lamb, cb, pb, sb, eb = laws
+    ctl = eqx.tree_at(lambda c: (c.k, c.lam, c.c), control,
+                      (jnp.asarray(kb), jnp.asarray(lamb), jnp.asarray(cb)))
+    des = eqx.tree_at(lambda d: d.params, desired, jnp.asarray(pb))
+    problem = Problem(network=network, control=ctl, desired=des, starts=jnp.asarray(sb),
+                      ends=jnp.asarray(eb))
+    axes = jax.tree_util.tree_map(lambda _: None, problem)
+    axes = eqx.tree_at(lambda a: (a.control.k, a.control.lam, a.control.c, a.desired.params,
+                                  a.starts, a.ends), axes, (0,) * 6,
+                       is_leaf=lambda x: x is None)
+    return problem, axes
+
+
+def _run_of(diag: dict, r: int) -> dict:
+    return {k: tuple(x[r] for x in v) if isinstance(v, tuple) else v[r]
+            for k, v in diag.items()}
+
+
+def _own_margins(diag: dict, r: int, solver: SolverOptions) -> tuple[float, float]:
+    """(speed, singular) margins of run ``r`` of a stacked batch, from its own agents."""
+    speed = np.asarray(diag["speed"][r])
+    own_speed = -1.0 if not np.all(np.isfinite(speed)) else 1.0 - speed.max() / solver.speed_limit
+    th = solver.singular_threshold or 0.0
+    if th <= 0:
+        return own_speed, 1.0
+    watched = np.asarray(diag["watched"][r], dtype=bool)
+    margin = np.where(watched, diag["sign"][r] * diag["det"][r] / th - 1.0, 1.0)
+    return own_speed, float(np.min(margin))
+
+
+def _stacked_statuses(statuses, diag, solver):
+    """In "stack" mode a stop ends every run of the stacked system: a run whose own margins
+    did not reach 0 is ``interrupted``, naming the run that stopped it."""
+    causes = [r for r, st in enumerate(statuses)
+              if st.code != "ok" and min(_own_margins(diag, r, solver)) <= TIE]
+    if statuses[0].code in ("ok", "desired", "stalled", "max_steps", "failed") or not causes:
+        return statuses
+    first = causes[0]
+    out = []
+    for r, st in enumerate(statuses):
+        if r in causes:
+            out.append(st)
+        else:
+            out.append(Status("interrupted", f"stopped at t = {st.t:.6g} s with its stacked "
+                                             f"batch: run {first + 1} {statuses[first].code} "
+                                             f"({statuses[first].message}); use mode 'vmap' "
+                                             "for runs that go on alone", t=st.t))
+    return out
+
+
+def _solve_vmap(network, control, desired, solver, ts, v0, laws, seg_ends, save):
+    problem, axes = _problems(network, control, desired, laws)
+    solve = compiled_solver(solver.setup(), save, save_window(ts, seg_ends))
+    in_axes = (axes, 0, None, 0, None)
+    batched = jax.jit(jax.vmap(solve, in_axes=in_axes))
+    inputs = (problem, jnp.asarray(v0), jnp.asarray(ts), jnp.asarray(seg_ends), solver.limits())
+    start = time.perf_counter()
+    axes_key = jax.tree_util.tree_flatten(in_axes, is_leaf=lambda x: x is None)
+    compiled, _ = compile_once(batched, *inputs,
+                               key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    ts_saved, ys, v_end, stats, passages, diag = jax.block_until_ready(compiled(*inputs))
+    run_s = time.perf_counter() - start
+    ys = _mask_unreached(np.asarray(ts_saved), jax.tree_util.tree_map(np.asarray, ys))
+    passages = jax.tree_util.tree_map(np.asarray, passages)
+    return ((ys, np.asarray(v_end), np.asarray(stats["num_steps"]), passages,
+             diagnosis_dict(diag)), compile_s, run_s)
+
+
+def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, save):
+    """B runs as one network of B N agents (block-diagonal edges)."""
+    kb, lamb, cb, pb, sb, eb = laws
+    b = kb.shape[0]
+    n, d = network.n_agents, network.n_dof
+    for name, arr in (("lam", lamb), ("c", cb), ("desired_params", pb), ("work_starts", sb),
+                      ("work_ends", eb)):
+        if not np.all(arr == arr[:1]):
+            raise SimulationError(f"mode 'stack' needs the same {name} for every run (it is "
+                                  "one system with one lambda, c, x_d and schedule); use 'vmap'")
+    edges = network.coupling
+    offsets = (np.arange(b) * n)[:, None]
+    coupling = EdgeCoupling.from_edges(np.asarray(edges.senders)[None] + offsets,
+                                       np.asarray(edges.receivers)[None] + offsets,
+                                       np.tile(np.asarray(edges.weights), b), b * n)
+    arms = jax.tree_util.tree_map(
+        lambda a: jnp.tile(a, (b,) + (1,) * (a.ndim - 1)) if a.ndim else a, network.arms)
+    ctl = eqx.tree_at(lambda c: (c.k, c.pinned, c.lam, c.c), control,
+                      (jnp.asarray(kb.reshape(-1)), jnp.tile(control.pinned, b),
+                       jnp.asarray(lamb[0]), jnp.asarray(cb[0])))
+    des = eqx.tree_at(lambda dd: dd.params, desired, jnp.asarray(pb[0]))
+    problem = Problem(network=Network(arms=arms, coupling=coupling), control=ctl, desired=des,
+                      starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]))
+    q, dq, effort = unflatten(jnp.asarray(v0), n, d)
+    big = flatten((q.reshape(b * n, d), dq.reshape(b * n, d), effort.reshape(b * n)))
+    stacked = dataclasses.replace(solver, error_norm="max")
+    solve = compiled_solver(stacked.setup(), save, save_window(ts, seg_ends[:1]))
+    inputs = (problem, big, jnp.asarray(ts), jnp.asarray(seg_ends[0]), stacked.limits())
+    start = time.perf_counter()
+    compiled, _ = compile_once(solve, *inputs, key=("single", solve))
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    ts_saved, ys, v_end, stats, passages, diag = jax.block_until_ready(compiled(*inputs))
+    run_s = time.perf_counter() - start
+    ts_b = np.broadcast_to(np.asarray(ts_saved), (b, np.asarray(ts_saved).shape[0]))
+    if save == "trajectory":
+        qs, dqs, es = unflatten(jnp.asarray(ys), b * n, d)     # (T, B N, d)
+        ys = np.asarray(flatten(tuple(jnp.moveaxis(a.reshape(a.shape[0], b, n, *a.shape[2:]),
+                                                   1, 0) for a in (qs, dqs, es))))
+    else:
+        ys = tuple(np.moveaxis(np.asarray(a).reshape(a.shape[0], b, n), 1, 0) for a in ys)
+    ys = _mask_unreached(ts_b, ys)
+    diag = diagnosis_dict(diag)
+    per_run = {}
+    for key, value in diag.items():
+        if isinstance(value, tuple):    # the margins: one system, shared by its runs
+            per_run[key] = tuple(np.full(b, v) for v in value)
+        elif value.ndim and value.shape[0] == b * n:
+            per_run[key] = value.reshape(b, n, *value.shape[1:])
+        else:
+            per_run[key] = np.broadcast_to(value, (b, *value.shape))
+    passages = jax.tree_util.tree_map(np.asarray, passages)
+    agent, run = passages.agent % n, passages.agent // n
+    stacked = [eqx.tree_at(lambda p: (p.agent, p.t), passages,
+                           (np.where((run == r) & (passages.agent >= 0), agent, -1),
+                            np.where(run == r, passages.t, np.nan))) for r in range(b)]
+    by_run = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *stacked)
+    by_run = eqx.tree_at(lambda p: p.counts, by_run, passages.counts.reshape(b, n))
+    steps = np.full(b, int(stats["num_steps"]))
+    return (ys, np.asarray(v_end), steps, by_run, per_run), compile_s, run_s
+
+
+def _mask_unreached(ts_saved, ys):
+    """Instants a run did not reach are inf in ``ts_saved``; make their values NaN."""
+    reached = np.isfinite(ts_saved)
+
+    def mask(a):
+        return np.where(reached.reshape(reached.shape + (1,) * (a.ndim - 2)), a, np.nan)
+
+    return jax.tree_util.tree_map(mask, ys)

@@ -1,0 +1,180 @@
+"""The closed loop of a network of arms under pinning control, on the fast row layout.
+
+    M_i(q_i) ddq_i = coupling_i + u_i - C_i(q_i, dq_i) dq_i          eqs. (7)-(9)
+
+with gravity compensated exactly. :class:`Problem` is what one run integrates; a
+:class:`Segment` adds what is constant between two switching instants of the schedule: the
+work flag, which agents' J_i^{-1} the law uses (and the watch follows), and the sign of
+det J_i at the segment's start (the reference of the singular watch).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from armsync._fastmath import det_rows, gram_rows, materialize, matvec_rows, solve_rows, unit_like
+from armsync.control.pinning import EdgeCoupling, PinningControl
+from armsync.engine.layout import joint_matrix, state_rows
+from armsync.schedule import work_indicator
+
+
+class Network(eqx.Module):
+    """N arms (one stacked pytree, leading agent axis) and the digraph that couples them."""
+
+    arms: eqx.Module
+    coupling: EdgeCoupling
+
+    @property
+    def n_agents(self) -> int:
+        return self.coupling.n_agents
+
+    @property
+    def n_dof(self) -> int:
+        return self.arms.n_dof
+
+
+class Problem(eqx.Module):
+    """One run's inputs on the hot path: the network, the law, x_d and the work intervals
+    (as :meth:`armsync.schedule.Schedule.as_arrays`)."""
+
+    network: Network
+    control: PinningControl
+    desired: eqx.Module
+    starts: jnp.ndarray
+    ends: jnp.ndarray
+
+
+class Segment(eqx.Module):
+    """A :class:`Problem` between two switching instants.
+
+    Attributes:
+        work: scalar, 1.0 if the segment is work time, 0.0 if rest time.
+        in_use: (N,) bool, agents whose J_i^{-1} the law uses here (``inverse_in_use``).
+        watched: (N,) bool, agents whose |det J_i| stops the run at the threshold: in use
+            and the watch on.
+        sign: (N,) +-1, the sign of det J_i at the segment's start.
+        limits: the stop limits (:class:`armsync.engine.options.Limits`), or None.
+    """
+
+    problem: Problem
+    work: jnp.ndarray
+    in_use: jnp.ndarray
+    watched: jnp.ndarray
+    sign: jnp.ndarray
+    limits: eqx.Module | None = None
+
+
+def jacobian_measure(jac):
+    """det J (signed) for a square J; sqrt(det J J^T) >= 0 for a redundant arm; J as rows."""
+    m, n = len(jac), len(jac[0])
+    if m == n:
+        return det_rows(jac)
+    return jnp.sqrt(jnp.abs(det_rows(gram_rows(jac))))
+
+
+def jacobian_measures(arms, q):
+    """(..., N) measure of every agent at joint angles ``q`` of shape (..., N, n)."""
+    return jacobian_measure(arms.kinematics_rows([q[..., a] for a in range(q.shape[-1])])[1])
+
+
+def flat_measures(problem: Problem, v):
+    """(N,) signed measure of every agent at the flat state ``v``."""
+    n_agents, n_dof = problem.network.n_agents, problem.network.n_dof
+    q = state_rows(v, n_agents, n_dof)[0]
+    return jacobian_measure(problem.network.arms.kinematics_rows(q)[1])
+
+
+def flat_measures_and_rates(problem: Problem, v):
+    """((N,) signed measure, (N,) its rate d/dt = (d measure / dq) dq) at the flat state
+    ``v``, in one forward-mode pass."""
+    n_agents, n_dof = problem.network.n_agents, problem.network.n_dof
+    q, dq, _ = state_rows(v, n_agents, n_dof)
+
+    def measure(angles):
+        return jacobian_measure(problem.network.arms.kinematics_rows(angles)[1])
+
+    return jax.jvp(measure, (q,), (dq,))
+
+
+def desired_state(desired, t):
+    """(x_d(t), x_d'(t)) by one forward-mode derivative."""
+    return jax.jvp(desired.position, (t,), (jnp.ones_like(t),))
+
+
+def desired_derivatives(desired, t):
+    """(x_d, x_d', x_d'') at ``t``, each of shape (m,)."""
+    def state(tt):
+        return desired_state(desired, tt)
+    (xd, dxd), (_, ddxd) = jax.jvp(state, (t,), (jnp.ones_like(t),))
+    return xd, dxd, ddxd
+
+
+def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None):
+    """The closed loop on rows: ``q`` and ``dq`` are lists of n arrays of shape (N,), one per
+    joint. ``work`` defaults to the schedule's indicator at ``t`` (closed intervals).
+    Returns (ddq as a list of n arrays, the effort rate |u_i|^2, the signals)."""
+    n = len(q)
+    network = problem.network
+    x, jac, mass, cdq = network.arms.dynamics_rows(q, dq, unit=unit)
+    dx = matvec_rows(jac, dq)
+    xd, dxd = desired_state(problem.desired, t)
+    if unit is not None:
+        # Else XLA recomputes x_d(t) (libm sin/cos) for every element of the kernels that
+        # read it: 1 ms of the 1.2 ms right-hand side inside the solver at N = 10,000.
+        xd, dxd = materialize(xd, unit), materialize(dxd, unit)
+    if work is None:
+        work = work_indicator(t, problem.starts, problem.ends)
+    tau_c, u, s = problem.control.torques(work, x, dx, dq, jac, xd, dxd, network.coupling,
+                                          unit=unit)
+    ddq = solve_rows(mass, [tau_c[j] + u[j] - cdq[j] for j in range(n)])
+    effort = sum(uj**2 for uj in u)
+    signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, ddq=ddq,
+                   manip=jnp.abs(jacobian_measure(jac)), work=work)
+    return ddq, effort, signals
+
+
+def closed_loop(t, y, problem: Problem, work=None):
+    """Right-hand side of the closed loop, and the signals at (t, y).
+
+    ``y`` is (q, dq, effort) with q and dq of shape (N, n). ``work`` overrides the schedule
+    (used by independent reference integrations that set the mode per interval). Returns
+    (dy, signals) with signals a dict of per-agent arrays.
+    """
+    q, dq, _ = y
+    n = q.shape[-1]
+    ddq, effort, sig = closed_loop_rows(t, [q[..., a] for a in range(n)],
+                                        [dq[..., a] for a in range(n)], problem, work=work)
+    signals = {k: joint_matrix(v) if isinstance(v, list) else v for k, v in sig.items()}
+    return (dq, joint_matrix(ddq), effort), signals
+
+
+def flat_field(t, v, segment: Segment):
+    """The vector field on the flat state of one segment (work flag fixed): diffrax's
+    per-step work (stage sums, error norm, interpolation) then runs on one array instead of
+    three, about half the step cost. sin/cos and s are computed once per evaluation
+    (:func:`armsync._fastmath.materialize`)."""
+    problem = segment.problem
+    n, d = problem.network.n_agents, problem.network.n_dof
+    q, dq, _ = state_rows(v, n, d)
+    unit = unit_like(t)
+    ddq, effort, _ = closed_loop_rows(t, q, dq, problem, work=segment.work, unit=unit)
+    # Written row by row into the output (in place) rather than concatenated: XLA fuses a
+    # concatenation with the computation of its operands into one kernel that computes
+    # element by element behind a branch on the output index, unvectorised.
+    rows = (*dq, *ddq, effort)
+    out = jnp.zeros(v.shape, v.dtype)
+    for k, row in enumerate(rows):
+        out = jax.lax.dynamic_update_slice_in_dim(out, row, k * n, axis=-1)
+    return out
+
+
+def metric_signals(t, v, problem: Problem):
+    """(||x_i - x_d||, |det J_i|, E_i) of every agent at (t, flat v): what
+    :func:`armsync.metrics.compute_metrics` reads, without the torques and joint states."""
+    q, _, effort = state_rows(v, problem.network.n_agents, problem.network.n_dof)
+    x, jac = problem.network.arms.kinematics_rows(q)
+    xd = problem.desired.position(t)
+    err = jnp.sqrt(sum((x[i] - xd[i]) ** 2 for i in range(len(x))))
+    return err, jnp.abs(jacobian_measure(jac)), effort

@@ -1,0 +1,198 @@
+"""The step-size controller of armsync's solves: diffrax's PID controller, plus three jobs
+that need to see every step.
+
+- **The step budget** across segments: a solve is split at the switching instants, and the
+  budget ``max_steps`` holds for the whole run, not per piece.
+- **A collapsing step size** stops the run (diffrax result ``dt_min_reached``, status
+  ``stalled``) as soon as the controller asks for a step smaller than the one it just made
+  and below ``dt_min`` or ``ROUNDOFF_ULPS`` units in the last place of t, where t + dt can
+  no longer be told from t. Against a pole of the closed loop (a singular Jacobian with the
+  watch off, a torque that overflows) the step size falls by orders of magnitude within a
+  few hundred steps, then creeps along at round-off for the rest of the budget; this stops
+  it at the start of the creep. A step size that is small because it starts small (the
+  starting-step estimate of a stiff start can be 1e-14 s) and grows is not a collapse.
+- **Passages through singular configurations** of the agents that are not watched (the law
+  does not use their J^{-1} now, or the watch is off): det J_i changing sign between two
+  accepted step ends. Each is logged with its step's bracket and the value and rate of
+  det J_i at both ends, from which :func:`refine_passages` locates the crossing; every
+  passage is counted per agent, the first ``LOG_SIZE`` are logged.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from armsync.engine.closed_loop import Segment, flat_measures, flat_measures_and_rates
+
+# Passages logged per run with their times (all are counted); the log of a block-diagonal
+# batch ("stack" mode) is shared by its runs.
+LOG_SIZE = 64
+# A step below this many ulps of t is no step: t + dt is t to three digits.
+ROUNDOFF_ULPS = 1024.0
+# Bisection halvings of a logged step's bracket on the cubic: to round-off of the bracket.
+REFINE_ITERATIONS = 60
+
+
+class PassageLog(eqx.Module):
+    """Passages of unwatched agents through det J = 0. Entry p happened within the
+    accepted step [t0[p], t1[p]] of agent ``agent[p]`` (0-based; -1 for an empty slot), whose
+    det J had the sign ``before[p]`` at t0[p]; det0/rate0 and det1/rate1 are det J and its
+    time derivative at both ends. ``work`` and ``in_use`` are the segment's work flag and
+    whether the law used the agent's J^{-1} there. ``seen`` counts every passage,
+    ``counts`` per agent."""
+
+    t0: jnp.ndarray
+    t1: jnp.ndarray
+    agent: jnp.ndarray
+    before: jnp.ndarray
+    det0: jnp.ndarray
+    rate0: jnp.ndarray
+    det1: jnp.ndarray
+    rate1: jnp.ndarray
+    work: jnp.ndarray
+    in_use: jnp.ndarray
+    seen: jnp.ndarray
+    counts: jnp.ndarray
+
+    @classmethod
+    def empty(cls, n_agents: int, size: int = LOG_SIZE) -> PassageLog:
+        nan = jnp.full((size,), jnp.nan)
+        return cls(t0=nan, t1=nan, agent=jnp.full((size,), -1, jnp.int32), before=nan,
+                   det0=nan, rate0=nan, det1=nan, rate1=nan, work=nan,
+                   in_use=jnp.zeros((size,), bool), seen=jnp.zeros((), jnp.int32),
+                   counts=jnp.zeros((n_agents,), jnp.int32))
+
+    @property
+    def full(self):
+        return self.seen >= self.t0.shape[0]
+
+    def count(self, crossed) -> PassageLog:
+        """Count the agents ``crossed`` ((N,) bool) of one step, without listing them."""
+        return eqx.tree_at(lambda log: (log.seen, log.counts), self,
+                           (self.seen + jnp.sum(crossed, dtype=jnp.int32),
+                            self.counts + crossed.astype(jnp.int32)))
+
+    def record(self, crossed, t0, t1, before, ends, segment: Segment) -> PassageLog:
+        """List and count the agents ``crossed`` ((N,) bool) of one accepted step [t0, t1];
+        ``ends`` is (det0, rate0, det1, rate1), each (N,)."""
+        size = self.t0.shape[0]
+        rank = self.seen + jnp.cumsum(crossed.astype(jnp.int32)) - 1
+        # Slot `size` is out of range: mode="drop" discards agents that did not cross and
+        # passages beyond the log's size.
+        slot = jnp.where(crossed & (rank < size), rank, size)
+
+        def put(buffer, values):
+            return buffer.at[slot].set(values, mode="drop")
+
+        every = jnp.ones(crossed.shape)
+        det0, rate0, det1, rate1 = ends
+        return PassageLog(
+            t0=put(self.t0, t0 * every), t1=put(self.t1, t1 * every),
+            agent=put(self.agent, jnp.arange(crossed.shape[0], dtype=jnp.int32)),
+            before=put(self.before, before), det0=put(self.det0, det0),
+            rate0=put(self.rate0, rate0), det1=put(self.det1, det1),
+            rate1=put(self.rate1, rate1), work=put(self.work, segment.work * every),
+            in_use=put(self.in_use, segment.in_use),
+            seen=self.seen + jnp.sum(crossed, dtype=jnp.int32),
+            counts=self.counts + crossed.astype(jnp.int32))
+
+
+class GuardState(eqx.Module):
+    inner: object
+    steps: jnp.ndarray
+    next_dt: jnp.ndarray
+    sign: jnp.ndarray    # (N,) sign of det J at the last accepted step end
+    log: PassageLog
+
+
+class StepGuard(diffrax.AbstractAdaptiveStepSizeController):
+    """``controller`` (a PID controller) with the budget, the collapse stop and the passage
+    log of the module docstring. ``steps_left``: steps this solve may take; ``log``: the
+    passages of the run so far."""
+
+    controller: diffrax.PIDController
+    steps_left: jnp.ndarray
+    dt_min: jnp.ndarray
+    log: PassageLog
+
+    @property
+    def rtol(self):
+        return self.controller.rtol
+
+    @property
+    def atol(self):
+        return self.controller.atol
+
+    @property
+    def norm(self):  # pyright: ignore[reportIncompatibleMethodOverride]
+        return self.controller.norm
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda g: g.controller, self, self.controller.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args: Segment, func, error_order):
+        first_t1, inner = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        state = GuardState(inner=inner, steps=jnp.zeros((), jnp.int32),
+                           next_dt=jnp.asarray(first_t1 - t0), sign=args.sign, log=self.log)
+        return first_t1, state
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args: Segment, y_error, error_order,
+                        controller_state: GuardState):
+        keep, next_t0, next_t1, made_jump, inner, result = self.controller.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state.inner)
+        steps = controller_state.steps + 1
+        dt = next_t1 - next_t0
+        floor = jnp.maximum(self.dt_min,
+                            ROUNDOFF_ULPS * jnp.finfo(jnp.result_type(dt)).eps * jnp.abs(next_t0))
+        ok = diffrax.is_okay(result)
+        collapsing = (dt < floor) & (dt < t1 - t0)
+        result = diffrax.RESULTS.where(ok & collapsing, diffrax.RESULTS.dt_min_reached, result)
+        ok = diffrax.is_okay(result)
+        result = diffrax.RESULTS.where(ok & (steps >= self.steps_left),
+                                       diffrax.RESULTS.max_steps_reached, result)
+
+        old = controller_state
+        # Only the sign at every step end; the rates, for the crossing time, where one was
+        # crossed (a branch taken once per passage, not every step).
+        det = flat_measures(args.problem, y1_candidate)
+        after = jnp.where(det > 0, 1.0, jnp.where(det < 0, -1.0, old.sign))
+        crossed = keep & (after != old.sign) & ~args.watched
+
+        def record():
+            ends = (*flat_measures_and_rates(args.problem, y0),
+                    *flat_measures_and_rates(args.problem, y1_candidate))
+            return old.log.record(crossed, t0, t1, old.sign, ends, args)
+
+        # Once the log is full, passages are only counted.
+        log = jax.lax.cond(jnp.any(crossed) & ~old.log.full, record,
+                           lambda: old.log.count(crossed))
+        state = GuardState(inner=inner, steps=steps, next_dt=dt,
+                           sign=jnp.where(keep, after, old.sign), log=log)
+        return keep, next_t0, next_t1, made_jump, state, result
+
+
+def refine_passages(log: PassageLog) -> jnp.ndarray:
+    """(P,) crossing time of every logged passage: the zero of the cubic Hermite interpolant
+    of det J over its step (values and rates at both ends), by bisection. NaN for empty
+    slots. The interpolant's error is O(h^4 |d^4 det J / dt^4|) over a step of length h
+    (docs/scenarios.md, "Passages through singular configurations")."""
+    h = log.t1 - log.t0
+
+    def signed_det(s):
+        s2, s3 = s * s, s * s * s
+        value = ((2 * s3 - 3 * s2 + 1) * log.det0 + (s3 - 2 * s2 + s) * h * log.rate0
+                 + (-2 * s3 + 3 * s2) * log.det1 + (s3 - s2) * h * log.rate1)
+        return log.before * value
+
+    def halve(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        positive = signed_det(mid) > 0
+        return jnp.where(positive, mid, lo), jnp.where(positive, hi, mid)
+
+    zero = jnp.zeros_like(log.t0)
+    lo, hi = jax.lax.fori_loop(0, REFINE_ITERATIONS, halve, (zero, jnp.ones_like(zero)))
+    return jnp.where(log.agent >= 0, log.t0 + 0.5 * (lo + hi) * h, jnp.nan)
