@@ -187,7 +187,10 @@ def _delta_estimates(scenario: Scenario, robots: dict, *, simulate: bool, log) -
         est = bnd.delta_from_result(result, scenario.arms, scenario.desired,
                                     scenario.control.lam)
         out["simulation"] = est.to_dict()
-        out["simulation_value"] = None if est.delta is None else est.delta.value
+        sampled = None if est.delta is None else est.delta.value
+        unbounded = unbounded_delta(result, sampled)
+        out["simulation_value"] = math.inf if unbounded else sampled
+        out["simulation_note"] = unbounded or "max ||Delta_i|| over the run's saved instants"
         out["simulation_run"] = dict(variant=variant, status=result.status.code,
                                      message=result.status.message)
     # The ideal-motion value is the one used: it is what any exactly tracking motion must
@@ -200,6 +203,25 @@ def _delta_estimates(scenario: Scenario, robots: dict, *, simulate: bool, log) -
         out["used"], out["used_label"] = value, (
             "estimate: max ||Delta_i|| sampled on the scenario's simulated run")
     return out
+
+
+def unbounded_delta(result: Result, sampled: float | None) -> str | None:
+    """Why no finite delta bounds ||Delta_i|| along ``result``, or None.
+
+    Delta_i = M r_i' + C r_i with r_i = J_i^{-1}(x_d' - lambda e_i) (eqs. (5), (10)): r_i grows
+    like 1/det J_i and r_i' like 1/det J_i^2 at a singular configuration. A run that passes
+    one (det J_i changes sign) has sup ||Delta_i|| = inf; the largest value on its save grid
+    only says how near a saved instant fell to the passage."""
+    if not result.passages:
+        return None
+    first = result.passages[0]
+    total = int(sum(result.passage_counts)) if result.passage_counts is not None else \
+        len(result.passages)
+    where = "work" if first["work"] else "rest"
+    return (f"unbounded: the run passes through det J = 0 {total} time(s), first agent "
+            f"{first['agent']} at t = {first['t']:.4g} s ({where} time), where r_i' ~ "
+            f"1/det J_i^2; the largest value on the save grid, {_f(sampled)}, is only where "
+            "a saved instant fell near a passage")
 
 
 def _run_for_delta(scenario: Scenario, log) -> tuple[Result, str]:
@@ -294,7 +316,6 @@ def _period(scenario) -> float | None:
 def _synthesis(scenario, eps, rho, bounds: ModelBounds, omega1, omega2, objective, weights,
                uniform_k, c_max, k_max, simulate, log) -> dict:
     ctl = scenario.control
-    spec = scenario.design
     out: dict = dict(objective=objective, uniform_k=uniform_k, rho=rho, weights=list(weights))
     lam = ctl.lam
     try:
@@ -358,9 +379,10 @@ def _criteria_vs_simulation(synth: Scenario, eps, bounds: ModelBounds, xi, omega
     metrics = compute_metrics(result, settle_time=synth.settle_time)
     measured = metrics["overall"]["max_error_after_t0"]
     est = bnd.delta_from_result(result, synth.arms, synth.desired, synth.control.lam)
+    sampled = None if est.delta is None else est.delta.value
+    unbounded = unbounded_delta(result, sampled)
     rows = []
-    for label, delta in (("delta of this run (estimate)",
-                          None if est.delta is None else est.delta.value),
+    for label, delta in (("delta of this run (estimate)", None if unbounded else sampled),
                          ("delta used for the check", bounds.delta)):
         if delta is None or not math.isfinite(delta):
             continue
@@ -372,7 +394,7 @@ def _criteria_vs_simulation(synth: Scenario, eps, bounds: ModelBounds, xi, omega
                          else ch.eps_star / measured))
     return dict(status=result.status.code, message=result.status.message,
                 exact_inverse_status=first_status.code,
-                exact_inverse_message=first_status.message,
+                exact_inverse_message=first_status.message, delta_of_run=unbounded,
                 settle_time=synth.settle_time, measured_ultimate_error=measured,
                 per_agent_after_t0=[a["max_error_after_t0"] for a in metrics["agents"]],
                 inverse=synth.control.inverse, rows=rows,
@@ -444,7 +466,7 @@ def format_design(report: dict) -> str:
     if "simulation_value" in d:
         run = d["simulation_run"]
         lines.append(f"- simulated run ({run['variant']}, status {run['status']}): "
-                     f"{_f(d['simulation_value'])}")
+                     f"{_f(d['simulation_value'])} ({d['simulation_note']})")
     lines.append(f"- used below: {_f(d['used'])} ({d['used_label']})")
     lines += ["", "## Conditions", "",
               "| bounds, xi | xi2 >= | xi2 | xi1 range | xi1 | rho | (A1) lambda_min "
@@ -536,6 +558,8 @@ def _format_synthesis(s: dict) -> list[str]:
         for r in sim["rows"]:
             lines.append(f"| {r['delta']:.4g} ({r['delta_label']}) | {_f(r['eps_star'])} | "
                          f"{_f(r['measured'])} | {_f(r['ratio'])} |")
+        if sim.get("delta_of_run"):
+            lines.append(f"\ndelta of this run: {sim['delta_of_run']}.")
         if sim["exact_inverse_status"] != sim["status"]:
             lines.append(f"\nWith the exact inverse: {sim['exact_inverse_message']}.")
         lines.append(f"\nSimulated ({sim['inverse']} inverse): status {sim['status']}, "

@@ -1,9 +1,12 @@
 """Reproduce the seed paper's Section 5 from the built-in scenarios.
 
 Each built-in runs as the paper writes it (exact J^{-1}); a run that stops at a singular
-Jacobian runs again with the damped inverse, and both are reported and plotted with their
-labels. Every claim of the paper's example is set against what armsync measured, with a
-verdict: ``holds``, ``does not hold`` or ``not tested here`` (with the reason).
+Jacobian runs again with the damped inverse, under both forms of the sliding variable (6)
+(``control.sliding``: with an inexact inverse they differ), and all are reported and
+plotted with their labels. Every claim of the paper's example is set against what armsync
+measured, with a verdict: ``holds``, ``does not hold`` or ``not tested here`` (with the
+reason). Where each run stopped, and every passage of an arm through a singular
+configuration that nothing watched (legal, not a stop), are listed after the claims.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from armsync.result import Result, write_text_atomic
 from armsync.scenario import load_scenario, run_scenario
 
 PAPER_SCENARIOS = ("paper-fig4", "paper-fig5", "paper-continuous")
+# The reruns of a run that stops singular: (variant, inverse, form of the sliding variable).
+DAMPED_VARIANTS = (("damped", "damped", "error"), ("damped-reference", "damped", "reference"))
 
 # What the paper prints (Section 5). These are the claims under test, not results.
 PAPER_LAPLACIAN = np.array(
@@ -62,12 +67,14 @@ def reproduce_paper(out_dir, *, progress: bool = False,
         results[f"{name}-exact"] = result
         if result.status.code == "singular":
             log(f"[{name}] exact inverse stopped: {result.status.message}")
-            damped = scenario.with_inverse("damped")
-            attempts.append(damped)
-            log(f"[{name}] rerunning with the damped inverse (mu = {damped.control.damping:g} m)")
-            result_d = _run_logged(damped, progress, log)
-            runs[name]["damped"] = _save(result_d, damped, out / name, "damped")
-            results[f"{name}-damped"] = result_d
+            for variant, inverse, sliding in DAMPED_VARIANTS:
+                damped = scenario.with_inverse(inverse, sliding=sliding)
+                attempts.append(damped)
+                log(f"[{name}] rerunning with the {inverse} inverse (mu = "
+                    f"{damped.control.damping:g} m), {sliding} form of s")
+                rerun = _run_logged(damped, progress, log)
+                runs[name][variant] = _save(rerun, damped, out / name, variant)
+                results[f"{name}-{variant}"] = rerun
 
     figures = [str(p) for p in plots.plot_reproduction(results, out / "figures")]
     for name in PAPER_SCENARIOS:
@@ -76,7 +83,7 @@ def reproduce_paper(out_dir, *, progress: bool = False,
             figures.append(str(plots.plot_comparison(
                 [results[k] for k in variants], out / "figures" / f"{name}-exact-vs-damped.png",
                 labels=[results[k].metadata["label"] for k in variants],
-                title=f"{name}: exact vs damped inverse")))
+                title=f"{name}: exact vs damped inverse (both forms of s)")))
     best4 = _preferred(results, "paper-fig4")
     bestc = _preferred(results, "paper-continuous")
     figures.append(str(plots.plot_comparison(
@@ -87,7 +94,10 @@ def reproduce_paper(out_dir, *, progress: bool = False,
     claims = paper_claims(runs)
     report = dict(claims=claims, runs=runs, figures=figures)
     write_text_atomic(out / "reproduce.json", json.dumps(json_safe(report), indent=2) + "\n")
-    table = HEADER + "\n\n" + format_claims(claims) + "\n\n" + format_timings(runs)
+    table = (HEADER + "\n\n" + format_claims(claims) + "\n\n## Where each run ended\n\n"
+             + format_stops(runs) + "\n\n## Passages through singular configurations (not "
+             "stops)\n\n" + PASSAGES_TEXT + "\n\n" + format_passages_table(runs)
+             + "\n\n## Timings\n\n" + format_timings(runs))
     write_text_atomic(out / "reproduce.md", table + "\n")
     log("")
     log(table)
@@ -101,9 +111,17 @@ paper-continuous (law (28)), 10 s, errors "after the transient" measured for t >
 saved grid (5 ms). The paper gives no initial conditions; armsync's are documented in
 docs/scenarios.md (end-effectors 0.3 m from x_d(0), at rest, elbow branch). Each built-in
 runs first as written (exact J^{-1}); one that stops at a singular Jacobian runs again with
-the damped inverse (mu = 0.05 m) and both are reported. Timings: compile and run of the
-solve measured apart; "compile 0.00" means the compiled solve of an earlier run of the same
-shape was reused."""
+the damped inverse (mu = 0.05 m) under both forms of the sliding variable (6):
+s = J#(de + lambda e) ("error" form) and s = dq - J#(dx_d - lambda e) ("reference" form),
+equal for the exact inverse but not for the damped one. A run is stopped as singular only
+where the law uses J^{-1} (a pinned agent in work time, or a coupled one while the coupling
+is on); timings: compile and run of the solve measured apart; "compile 0.00" means the
+compiled solve of an earlier run of the same shape was reused."""
+
+PASSAGES_TEXT = """In rest time law (9) applies no torque and no coupling: J^{-1} enters nothing, and an
+arm that coasts through a stretched or folded configuration (det J_i = 0) is regular. Such
+passages are legal, recorded and listed here (branch: the sign of det J_i before and
+after); the runs stop only where the law itself needs a singular J^{-1}."""
 
 
 def _run_logged(scenario, progress, log) -> Result:
@@ -186,16 +204,17 @@ def paper_claims(runs: dict) -> list[dict]:
     ):
         for variant, metrics in runs[name].items():
             if metrics["status"] != "ok":
-                add(f"{claim} [{variant} inverse]", printed,
+                add(f"{claim} [{_variant_text(variant)}]", printed,
                     f"run stops: {metrics['status_message']}", False,
-                    "law (9)/(28) as written cannot continue past a singular J")
+                    "law (9)/(28) as written cannot continue past a singular J where it "
+                    "uses J^-1")
                 continue
             o = metrics["overall"]
             agents = metrics["agents"]
             worst = max(agents, key=lambda a: a["max_error_after_t0"])
             pinned = [a for a in agents if a["agent"] in metrics["pinned"]]
             pinned_work = max(a["max_error_after_t0_work"] for a in pinned)
-            add(f"{claim} [{variant} inverse]", printed,
+            add(f"{claim} [{_variant_text(variant)}]", printed,
                 f"max error for t >= {metrics['settle_time']:g} s: {o['max_error_after_t0']:.3g} m "
                 f"(agent {worst['agent']})",
                 bool(o["max_error_after_t0"] <= PAPER_FIG4_BOUND),
@@ -207,6 +226,37 @@ def paper_claims(runs: dict) -> list[dict]:
     add("intermittent control transmits x_d less often than law (28)",
         "greatly reduces transmission", f"{f4:.3f} of the time vs {fc:.3f}", f4 < fc)
     return claims
+
+
+def _variant_text(variant: str) -> str:
+    return {"exact": "exact inverse", "damped": "damped inverse, error form of s",
+            "damped-reference": "damped inverse, reference form of s"}[variant]
+
+
+def format_stops(runs: dict) -> str:
+    rows = [("scenario", "variant", "status", "t [s]", "agent", "why")]
+    for name, variants in runs.items():
+        for variant, m in variants.items():
+            agent = m.get("status_agent")
+            rows.append((name, _variant_text(variant), m["status"], f"{m['status_t']:.6g}",
+                         "-" if agent is None else str(agent), m["status_message"]))
+    return _markdown(rows)
+
+
+def format_passages_table(runs: dict) -> str:
+    rows = [("scenario", "variant", "passages", "first ones: agent at t [s] (rest/work, "
+             "branch before -> after)")]
+    for name, variants in runs.items():
+        for variant, m in variants.items():
+            listed = m.get("singular_passages", [])
+            first = "; ".join(
+                f"{p['agent']} at {p['t']:.4f} ({'work' if p['work'] else 'rest'}, "
+                f"{'+' if p['branch_before'] > 0 else '-'} -> "
+                f"{'+' if p['branch_after'] > 0 else '-'})" for p in listed[:6])
+            more = len(listed) > 6 or m["overall"]["passages"] > len(listed)
+            rows.append((name, _variant_text(variant), str(m["overall"]["passages"]),
+                         (first or "none") + ("; ..." if more else "")))
+    return _markdown(rows)
 
 
 def _all_pinned_a1(spec, sym) -> float:
@@ -228,10 +278,10 @@ def format_claims(claims: list[dict]) -> str:
 
 
 def format_timings(runs: dict) -> str:
-    rows = [("scenario", "inverse", "status", "compile [s]", "run [s]", "steps", "rejected")]
+    rows = [("scenario", "variant", "status", "compile [s]", "run [s]", "steps", "rejected")]
     for name, variants in runs.items():
         for variant, m in variants.items():
-            rows.append((name, variant, m["status"], f"{m['timings']['compile_s']:.2f}",
+            rows.append((name, _variant_text(variant), m["status"], f"{m['timings']['compile_s']:.2f}",
                          f"{m['timings']['run_s']:.3f}", str(m["stats"].get("num_steps")),
                          str(m["stats"].get("num_rejected_steps"))))
     return _markdown(rows)
