@@ -141,17 +141,19 @@ def run_case(name: str, quick: bool) -> dict:
 
 
 def second_process() -> dict:
-    """The default solve of paper-fig4 (damped) in two fresh processes, one after the other:
-    the first compiles it (the runs above used other tolerances: rtol x 1e-2 is not exactly
-    the default atol) and writes the persistent cache, the second loads it."""
+    """The default solve of paper-fig4 (damped) in two fresh processes, one after the other,
+    with a persistent cache of their own, empty at the start (tolerances are values of the
+    compiled program, so the runs above compiled this very program): the first compiles it
+    and writes the cache, the second loads it."""
     code = ("import dataclasses, json; from armsync.scenario import load_scenario, run_scenario;"
             "sc = dataclasses.replace(load_scenario('paper-fig4').with_inverse('damped'),"
             " t_span=(0.0, 10.0)); r = run_scenario(sc);"
             "print(json.dumps(r.timings))")
     times = []
+    env = dict(os.environ, ARMSYNC_JAX_CACHE=tempfile.mkdtemp(prefix="armsync-b1-fresh-"))
     for label in ("first fresh process (compiles)", "second fresh process (persistent cache)"):
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True)
+                             check=True, env=env)
         t = json.loads(out.stdout.strip().splitlines()[-1])
         times.append(t)
         print(f"{label}, paper-fig4 damped default solver: compile {t['compile_s']:.2f} s, "
