@@ -25,6 +25,7 @@ import numpy as np
 
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.engine.closed_loop import Network, Problem
+from armsync.engine.guard import refine_passages
 from armsync.engine.layout import flatten, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
 from armsync.engine.single import passage_records, save_times, singular_start
@@ -171,7 +172,7 @@ def simulate_batch(
     else:
         out, compile_s, run_s = _solve_stacked(network, control, desired, solver, ts, v0, laws,
                                                seg_ends, save)
-    ys, v_end, steps, passages, diag = out
+    ys, v_end, steps, log, times, diag = out
     expressions = getattr(desired, "expressions", None)
     statuses = [status_of(_run_of(diag, r), solver, inverse=control.inverse, t1=t1,
                           expressions=expressions) for r in range(b)]
@@ -184,9 +185,9 @@ def simulate_batch(
     else:
         err, manip, effort = ys
         series = dict(q=None, dq=None, effort=effort, error=err, manipulability=manip)
-    records = [passage_records(passages, t_end[r], run=r) for r in range(b)]
+    records = [passage_records(log, times, t_end[r], run=r) for r in range(b)]
     return BatchResult(t=np.asarray(ts), t_end=t_end, status=statuses, num_steps=steps,
-                       mode=mode, passages=records, passage_counts=np.asarray(passages.counts),
+                       mode=mode, passages=records, passage_counts=np.asarray(log.counts),
                        timings=dict(compile_s=compile_s, run_s=run_s, per_run_s=run_s / b),
                        **series)
 
@@ -283,12 +284,12 @@ def _solve_vmap(network, control, desired, solver, ts, v0, laws, seg_ends, save)
                                key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    ts_saved, ys, v_end, stats, passages, diag = jax.block_until_ready(compiled(*inputs))
+    ts_saved, ys, v_end, stats, log, diag = jax.block_until_ready(compiled(*inputs))
     run_s = time.perf_counter() - start
     ys = _mask_unreached(np.asarray(ts_saved), jax.tree_util.tree_map(np.asarray, ys))
-    passages = jax.tree_util.tree_map(np.asarray, passages)
-    return ((ys, np.asarray(v_end), np.asarray(stats["num_steps"]), passages,
-             diagnosis_dict(diag)), compile_s, run_s)
+    log = jax.tree_util.tree_map(np.asarray, log)
+    return ((ys, np.asarray(v_end), np.asarray(stats["num_steps"]), log,
+             refine_passages(log, network.arms), diagnosis_dict(diag)), compile_s, run_s)
 
 
 def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, save):
@@ -323,7 +324,7 @@ def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, sa
     compiled, _ = compile_once(solve, *inputs, key=("single", solve))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    ts_saved, ys, v_end, stats, passages, diag = jax.block_until_ready(compiled(*inputs))
+    ts_saved, ys, v_end, stats, log, diag = jax.block_until_ready(compiled(*inputs))
     run_s = time.perf_counter() - start
     ts_b = np.broadcast_to(np.asarray(ts_saved), (b, np.asarray(ts_saved).shape[0]))
     if save == "trajectory":
@@ -342,15 +343,19 @@ def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, sa
             per_run[key] = value.reshape(b, n, *value.shape[1:])
         else:
             per_run[key] = np.broadcast_to(value, (b, *value.shape))
-    passages = jax.tree_util.tree_map(np.asarray, passages)
-    agent, run = passages.agent % n, passages.agent // n
-    stacked = [eqx.tree_at(lambda p: (p.agent, p.t), passages,
-                           (np.where((run == r) & (passages.agent >= 0), agent, -1),
-                            np.where(run == r, passages.t, np.nan))) for r in range(b)]
-    by_run = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *stacked)
-    by_run = eqx.tree_at(lambda p: p.counts, by_run, passages.counts.reshape(b, n))
+    # One log for the stacked system: split it by run (agent a of the big system is agent
+    # a % N of run a // N).
+    log = jax.tree_util.tree_map(np.asarray, log)
+    times = refine_passages(log, arms)
+    agent, run = log.agent % n, log.agent // n
+    split = [eqx.tree_at(lambda p: p.agent, log,
+                         np.where((run == r) & (log.agent >= 0), agent, -1)) for r in range(b)]
+    by_run = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *split)
+    by_run = eqx.tree_at(lambda p: (p.counts, p.seen), by_run,
+                         (log.counts.reshape(b, n), log.counts.reshape(b, n).sum(axis=1)))
+    times_by_run = np.stack([np.where(run == r, times, np.nan) for r in range(b)])
     steps = np.full(b, int(stats["num_steps"]))
-    return (ys, np.asarray(v_end), steps, by_run, per_run), compile_s, run_s
+    return (ys, np.asarray(v_end), steps, by_run, times_by_run, per_run), compile_s, run_s
 
 
 def _mask_unreached(ts_saved, ys):

@@ -86,18 +86,6 @@ def flat_measures(problem: Problem, v):
     return jacobian_measure(problem.network.arms.kinematics_rows(q)[1])
 
 
-def flat_measures_and_rates(problem: Problem, v):
-    """((N,) signed measure, (N,) its rate d/dt = (d measure / dq) dq) at the flat state
-    ``v``, in one forward-mode pass."""
-    n_agents, n_dof = problem.network.n_agents, problem.network.n_dof
-    q, dq, _ = state_rows(v, n_agents, n_dof)
-
-    def measure(angles):
-        return jacobian_measure(problem.network.arms.kinematics_rows(angles)[1])
-
-    return jax.jvp(measure, (q,), (dq,))
-
-
 def desired_state(desired, t):
     """(x_d(t), x_d'(t)) by one forward-mode derivative."""
     return jax.jvp(desired.position, (t,), (jnp.ones_like(t),))

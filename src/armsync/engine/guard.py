@@ -13,9 +13,9 @@ that need to see every step.
   starting-step estimate of a stiff start can be 1e-14 s) and grows is not a collapse.
 - **Passages through singular configurations** of the agents that are not watched (the law
   does not use their J^{-1} now, or the watch is off): det J_i changing sign between two
-  accepted step ends. Each is logged with its step's bracket and the value and rate of
-  det J_i at both ends, from which :func:`refine_passages` locates the crossing; every
-  passage is counted per agent, the first ``LOG_SIZE`` are logged.
+  accepted step ends. Each is logged with its step's bracket and the agent's joint state
+  at both ends, from which :func:`refine_passages` locates the crossing after the solve;
+  every passage is counted per agent, the first ``LOG_SIZE`` are logged.
 """
 
 from __future__ import annotations
@@ -24,44 +24,48 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from armsync.engine.closed_loop import Segment, flat_measures, flat_measures_and_rates
+from armsync.engine.closed_loop import Segment, flat_measures, jacobian_measure
+from armsync.engine.layout import joint_matrix, state_rows
 
 # Passages logged per run with their times (all are counted); the log of a block-diagonal
 # batch ("stack" mode) is shared by its runs.
 LOG_SIZE = 64
 # A step below this many ulps of t is no step: t + dt is t to three digits.
 ROUNDOFF_ULPS = 1024.0
-# Bisection halvings of a logged step's bracket on the cubic: to round-off of the bracket.
-REFINE_ITERATIONS = 60
+# Bisection halvings of a logged step's bracket: 2^-50 of a step, far below the Hermite
+# interpolant's own error.
+REFINE_ITERATIONS = 50
 
 
 class PassageLog(eqx.Module):
     """Passages of unwatched agents through det J = 0. Entry p happened within the
     accepted step [t0[p], t1[p]] of agent ``agent[p]`` (0-based; -1 for an empty slot), whose
-    det J had the sign ``before[p]`` at t0[p]; det0/rate0 and det1/rate1 are det J and its
-    time derivative at both ends. ``work`` and ``in_use`` are the segment's work flag and
-    whether the law used the agent's J^{-1} there. ``seen`` counts every passage,
-    ``counts`` per agent."""
+    det J had the sign ``before[p]`` at t0[p]; q0/dq0 and q1/dq1 are its joint angles and
+    speeds at both ends. ``work`` and ``in_use`` are the segment's work flag and whether the
+    law used the agent's J^{-1} there. ``seen`` counts every passage, ``counts`` per
+    agent."""
 
     t0: jnp.ndarray
     t1: jnp.ndarray
     agent: jnp.ndarray
     before: jnp.ndarray
-    det0: jnp.ndarray
-    rate0: jnp.ndarray
-    det1: jnp.ndarray
-    rate1: jnp.ndarray
+    q0: jnp.ndarray
+    dq0: jnp.ndarray
+    q1: jnp.ndarray
+    dq1: jnp.ndarray
     work: jnp.ndarray
     in_use: jnp.ndarray
     seen: jnp.ndarray
     counts: jnp.ndarray
 
     @classmethod
-    def empty(cls, n_agents: int, size: int = LOG_SIZE) -> PassageLog:
+    def empty(cls, n_agents: int, n_dof: int, size: int = LOG_SIZE) -> PassageLog:
         nan = jnp.full((size,), jnp.nan)
+        joints = jnp.full((size, n_dof), jnp.nan)
         return cls(t0=nan, t1=nan, agent=jnp.full((size,), -1, jnp.int32), before=nan,
-                   det0=nan, rate0=nan, det1=nan, rate1=nan, work=nan,
+                   q0=joints, dq0=joints, q1=joints, dq1=joints, work=nan,
                    in_use=jnp.zeros((size,), bool), seen=jnp.zeros((), jnp.int32),
                    counts=jnp.zeros((n_agents,), jnp.int32))
 
@@ -75,9 +79,11 @@ class PassageLog(eqx.Module):
                            (self.seen + jnp.sum(crossed, dtype=jnp.int32),
                             self.counts + crossed.astype(jnp.int32)))
 
-    def record(self, crossed, t0, t1, before, ends, segment: Segment) -> PassageLog:
-        """List and count the agents ``crossed`` ((N,) bool) of one accepted step [t0, t1];
-        ``ends`` is (det0, rate0, det1, rate1), each (N,)."""
+    def record(self, crossed, t0, t1, y0, y1, before, segment: Segment) -> PassageLog:
+        """List and count the agents ``crossed`` ((N,) bool) of one accepted step [t0, t1]
+        from y0 to y1 (flat states); ``before``: (N,) the signs of det J at t0."""
+        network = segment.problem.network
+        n_agents, n_dof = network.n_agents, network.n_dof
         size = self.t0.shape[0]
         rank = self.seen + jnp.cumsum(crossed.astype(jnp.int32)) - 1
         # Slot `size` is out of range: mode="drop" discards agents that did not cross and
@@ -87,17 +93,20 @@ class PassageLog(eqx.Module):
         def put(buffer, values):
             return buffer.at[slot].set(values, mode="drop")
 
-        every = jnp.ones(crossed.shape)
-        det0, rate0, det1, rate1 = ends
-        return PassageLog(
+        def joints(v):
+            q, dq, _ = state_rows(v, n_agents, n_dof)
+            return joint_matrix(q), joint_matrix(dq)
+
+        (q0, dq0), (q1, dq1) = joints(y0), joints(y1)
+        every = jnp.ones((n_agents,))
+        logged = PassageLog(
             t0=put(self.t0, t0 * every), t1=put(self.t1, t1 * every),
-            agent=put(self.agent, jnp.arange(crossed.shape[0], dtype=jnp.int32)),
-            before=put(self.before, before), det0=put(self.det0, det0),
-            rate0=put(self.rate0, rate0), det1=put(self.det1, det1),
-            rate1=put(self.rate1, rate1), work=put(self.work, segment.work * every),
-            in_use=put(self.in_use, segment.in_use),
-            seen=self.seen + jnp.sum(crossed, dtype=jnp.int32),
-            counts=self.counts + crossed.astype(jnp.int32))
+            agent=put(self.agent, jnp.arange(n_agents, dtype=jnp.int32)),
+            before=put(self.before, before), q0=put(self.q0, q0), dq0=put(self.dq0, dq0),
+            q1=put(self.q1, q1), dq1=put(self.dq1, dq1),
+            work=put(self.work, segment.work * every), in_use=put(self.in_use, segment.in_use),
+            seen=self.seen, counts=self.counts)
+        return logged.count(crossed)
 
 
 class GuardState(eqx.Module):
@@ -155,37 +164,57 @@ class StepGuard(diffrax.AbstractAdaptiveStepSizeController):
                                        diffrax.RESULTS.max_steps_reached, result)
 
         old = controller_state
-        # Only the sign at every step end; the rates, for the crossing time, where one was
-        # crossed (a branch taken once per passage, not every step).
+        # The sign of det J at every step end; where it changed, the crossing agents' joint
+        # states at both ends of the step. The crossing time is found after the solve from
+        # them, so the compiled program holds no second copy of the kinematics.
         det = flat_measures(args.problem, y1_candidate)
         after = jnp.where(det > 0, 1.0, jnp.where(det < 0, -1.0, old.sign))
         crossed = keep & (after != old.sign) & ~args.watched
-
-        def record():
-            ends = (*flat_measures_and_rates(args.problem, y0),
-                    *flat_measures_and_rates(args.problem, y1_candidate))
-            return old.log.record(crossed, t0, t1, old.sign, ends, args)
-
         # Once the log is full, passages are only counted.
-        log = jax.lax.cond(jnp.any(crossed) & ~old.log.full, record,
-                           lambda: old.log.count(crossed))
+        log = jax.lax.cond(
+            jnp.any(crossed) & ~old.log.full,
+            lambda: old.log.record(crossed, t0, t1, y0, y1_candidate, old.sign, args),
+            lambda: old.log.count(crossed))
         state = GuardState(inner=inner, steps=steps, next_dt=dt,
                            sign=jnp.where(keep, after, old.sign), log=log)
         return keep, next_t0, next_t1, made_jump, state, result
 
 
-def refine_passages(log: PassageLog) -> jnp.ndarray:
-    """(P,) crossing time of every logged passage: the zero of the cubic Hermite interpolant
-    of det J over its step (values and rates at both ends), by bisection. NaN for empty
-    slots. The interpolant's error is O(h^4 |d^4 det J / dt^4|) over a step of length h
-    (docs/scenarios.md, "Passages through singular configurations")."""
-    h = log.t1 - log.t0
+def refine_passages(log, arms) -> np.ndarray:
+    """Crossing times of the passages in ``log`` (a :class:`PassageLog`; any leading run
+    axes), in its shape: the zero of det J along the cubic Hermite interpolant of the
+    agent's joint angles over its step (values and velocities at both ends), by bisection.
+    NaN for empty slots. The interpolant's error is O(h^4 q^(4)) over a step of length h
+    (1.6e-10 s against scipy's event location on paper-fig4, tests). A small program of its
+    own, compiled once per arm model and log size, so the solve holds no second copy of the
+    kinematics. ``arms``: the network's stacked arms."""
+    agent = np.asarray(log.agent)
+    if not np.any(agent >= 0):
+        return np.full(agent.shape, np.nan)
+    n_dof = np.shape(log.q0)[-1]
 
-    def signed_det(s):
-        s2, s3 = s * s, s * s * s
-        value = ((2 * s3 - 3 * s2 + 1) * log.det0 + (s3 - 2 * s2 + s) * h * log.rate0
-                 + (-2 * s3 + 3 * s2) * log.det1 + (s3 - s2) * h * log.rate1)
-        return log.before * value
+    def flat(a, *tail):
+        return jnp.asarray(np.asarray(a, dtype=float).reshape(-1, *tail))
+
+    times = _refine(flat(log.t0), flat(log.t1), jnp.asarray(agent.reshape(-1)),
+                    flat(log.before), flat(log.q0, n_dof), flat(log.dq0, n_dof),
+                    flat(log.q1, n_dof), flat(log.dq1, n_dof), arms)
+    return np.asarray(times).reshape(agent.shape)
+
+
+@jax.jit
+def _refine(t0, t1, agent, before, q0, dq0, q1, dq1, arms):
+    arm = jax.tree_util.tree_map(lambda leaf: leaf[jnp.maximum(agent, 0)]
+                                 if jnp.ndim(leaf) else leaf, arms)
+    h = jnp.where(agent >= 0, t1 - t0, 1.0)
+    n_dof = q0.shape[-1]
+
+    def signed_det(t):
+        s = ((t - t0) / h)[:, None]
+        q = ((2 * s**3 - 3 * s**2 + 1) * q0 + (s**3 - 2 * s**2 + s) * h[:, None] * dq0
+             + (-2 * s**3 + 3 * s**2) * q1 + (s**3 - s**2) * h[:, None] * dq1)
+        jac = arm.kinematics_rows([q[:, j] for j in range(n_dof)])[1]
+        return before * jacobian_measure(jac)
 
     def halve(_, bracket):
         lo, hi = bracket
@@ -193,6 +222,5 @@ def refine_passages(log: PassageLog) -> jnp.ndarray:
         positive = signed_det(mid) > 0
         return jnp.where(positive, mid, lo), jnp.where(positive, hi, mid)
 
-    zero = jnp.zeros_like(log.t0)
-    lo, hi = jax.lax.fori_loop(0, REFINE_ITERATIONS, halve, (zero, jnp.ones_like(zero)))
-    return jnp.where(log.agent >= 0, log.t0 + 0.5 * (lo + hi) * h, jnp.nan)
+    lo, hi = jax.lax.fori_loop(0, REFINE_ITERATIONS, halve, (t0, t0 + h))
+    return jnp.where(agent >= 0, 0.5 * (lo + hi), jnp.nan)

@@ -14,6 +14,7 @@ import numpy as np
 from armsync.control.pinning import PinningControl
 from armsync.engine.closed_loop import (Network, Problem, closed_loop, jacobian_measures,
                                         metric_signals)
+from armsync.engine.guard import refine_passages
 from armsync.engine.layout import flatten, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
 from armsync.engine.progress import progress_bar
@@ -133,7 +134,7 @@ def simulate(
     start = time.perf_counter()
     with progress_bar(progress, desc=str((metadata or {}).get("scenario", "armsync run"))):
         out = jax.block_until_ready(compiled(*inputs))
-    ts_saved, ys_saved, v_end, stats, passages, diag = out
+    ts_saved, ys_saved, v_end, stats, log, diag = out
     run_s = time.perf_counter() - start
 
     diag = diagnosis_dict(diag)
@@ -184,21 +185,22 @@ def simulate(
         stats=stats,
         timings=timings,
         metadata=dict(metadata or {}, save=save),
-        passages=passage_records(passages, t_end),
-        passage_counts=np.asarray(passages.counts),
+        passages=passage_records(log, refine_passages(log, network.arms), t_end),
+        passage_counts=np.asarray(log.counts),
         **series,
     )
 
 
-def passage_records(passages, t_end: float, run: int | None = None) -> list[dict]:
-    """The logged passages up to ``t_end`` as dicts (agent 1-based, branch +1/-1), in time
-    order. ``run`` selects one run of a batched log."""
+def passage_records(log, times, t_end: float, run: int | None = None) -> list[dict]:
+    """The logged passages (a :class:`armsync.engine.guard.PassageLog`, their ``times``
+    from :func:`armsync.engine.guard.refine_passages`) up to ``t_end`` as dicts (agent
+    1-based, branch +1/-1), in time order. ``run`` selects one run of a batched log."""
     def pick(a):
         a = np.asarray(a)
         return a if run is None else a[run]
 
-    t, agent = pick(passages.t), pick(passages.agent)
-    before, work, in_use = pick(passages.before), pick(passages.work), pick(passages.in_use)
+    t, agent = pick(times), pick(log.agent)
+    before, work, in_use = pick(log.before), pick(log.work), pick(log.in_use)
     rows = []
     for p in np.flatnonzero((agent >= 0) & np.isfinite(t) & (t <= t_end)):
         rows.append(dict(t=float(t[p]), agent=int(agent[p]) + 1,

@@ -27,7 +27,7 @@ from jax.api_util import shaped_abstractify
 from armsync._initial_step import initial_step
 from armsync.engine.closed_loop import (Problem, Segment, desired_derivatives, flat_field,
                                         flat_measures, metric_signals)
-from armsync.engine.guard import PassageLog, StepGuard, refine_passages
+from armsync.engine.guard import PassageLog, StepGuard
 from armsync.engine.options import SOLVERS, Limits, Setup
 from armsync.engine.progress import meter
 from armsync.engine.watch import Margins, margins, stop_value
@@ -53,18 +53,6 @@ class Diagnosis(eqx.Module):
     desired: jnp.ndarray      # (3, m): x_d, x_d', x_d''
     dt: jnp.ndarray           # the step size last asked for
     work: jnp.ndarray
-
-
-class Passages(eqx.Module):
-    """The logged passages with their refined times (NaN: empty slot), and the counts."""
-
-    t: jnp.ndarray
-    agent: jnp.ndarray
-    before: jnp.ndarray
-    work: jnp.ndarray
-    in_use: jnp.ndarray
-    seen: jnp.ndarray
-    counts: jnp.ndarray
 
 
 class _Carry(eqx.Module):
@@ -131,8 +119,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
     sorted), with the tolerances and stop limits ``limits`` (:meth:`SolverOptions.limits`);
     ``window`` is the largest number of saved instants one segment holds; ``progress``
     feeds :func:`armsync.engine.progress.progress_bar`. Returns (saved
-    instants (T,) with inf where not reached, saved values, v at the end, stats, passages,
-    diagnosis).
+    instants (T,) with inf where not reached, saved values, v at the end, stats, the
+    passage log (:class:`armsync.engine.guard.PassageLog`), diagnosis).
     """
     solver = SOLVERS[setup.method]()
     watch = setup.watch
@@ -162,7 +150,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                           limits=limits)
         return segment, det
 
-    def diagnose(segment, t, v, f0, det, margin, dt, outcome):
+    def diagnose(segment, t, v, f0, det, desired, margin, dt, outcome):
         network = segment.problem.network
         n, d = network.n_agents, network.n_dof
         rows = [v[(d + a) * n:(d + a + 1) * n] for a in range(d)]
@@ -173,7 +161,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             t=t, outcome=outcome, speed=jnp.where(q_finite, speed, jnp.inf),
             accel=_max_abs_rows(ddq), det=det, sign=segment.sign, watched=segment.watched,
             in_use=segment.in_use, margins=margin,
-            desired=jnp.stack(desired_derivatives(segment.problem.desired, t)), dt=dt,
+            desired=desired, dt=dt,
             work=segment.work)
 
     def solve(problem: Problem, v0, ts, segment_ends, limits: Limits):
@@ -185,10 +173,11 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
         # diagnosis.
         def first_values():
             segment, det = segment_at(problem, 0, ts[0], v0, segment_ends, limits)
-            margin = margins(ts[0], v0, segment, watch=watch, det=det)
+            desired = jnp.stack(desired_derivatives(problem.desired, ts[0]))
+            margin = margins(ts[0], v0, segment, watch=watch, det=det, desired=desired)
             return (save_fn(ts[0], v0, segment),
-                    diagnose(segment, ts[0], v0, v0, det, margin, jnp.zeros((), v0.dtype),
-                             _code(RUNNING)))
+                    diagnose(segment, ts[0], v0, v0, det, desired, margin,
+                             jnp.zeros((), v0.dtype), _code(RUNNING)))
 
         template, diag_shape = jax.eval_shape(first_values)
         ys0 = jax.tree_util.tree_map(
@@ -200,14 +189,16 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                         accepted=int0, rejected=int0, segments=int0, outcome=_code(RUNNING),
                         pending=_code(RUNNING),
                         ts=jnp.full((n_saved + window,), jnp.inf, ts.dtype), ys=ys0,
-                        log=PassageLog.empty(network.n_agents), diagnosis=diag0)
+                        log=PassageLog.empty(network.n_agents, network.n_dof),
+                        diagnosis=diag0)
 
         def body(c: _Carry) -> _Carry:
             t_next = segment_ends[c.k]
             segment, det = segment_at(problem, c.k, c.t, c.v, segment_ends, limits)
             h0, f0 = initial_step(flat_field, c.t, c.v, segment, order=order, rtol=limits.rtol,
                                   atol=limits.atol, norm=norm, t_end=t_next)
-            margin = margins(c.t, c.v, segment, watch=watch, det=det)
+            desired = jnp.stack(desired_derivatives(problem.desired, c.t))
+            margin = margins(c.t, c.v, segment, watch=watch, det=det, desired=desired)
             finite = jnp.all(jnp.isfinite(f0))
             level = (stop_value(margin) > 0) & finite
             budget = limits.max_steps - c.steps
@@ -278,7 +269,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             pending = _code(jnp.where(decided_here | (solved == RUNNING), RUNNING, solved))
             diag = jax.tree_util.tree_map(
                 lambda a, b: jnp.where(decided_here, a, b),
-                diagnose(segment, c.t, c.v, f0, det, margin, c.dt, now), c.diagnosis)
+                diagnose(segment, c.t, c.v, f0, det, desired, margin, c.dt, now), c.diagnosis)
             advance = (~decided_here) & (solved == RUNNING)
             return _Carry(
                 k=jnp.where(advance, c.k + 1, c.k), t=jnp.where(decided_here, c.t, t_fin),
@@ -291,14 +282,10 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                 pending=pending, ts=ts_buf, ys=ys_buf, log=guard.log, diagnosis=diag)
 
         final = jax.lax.while_loop(lambda c: c.outcome == RUNNING, body, carry0)
-        log = final.log
-        passages = Passages(t=refine_passages(log), agent=log.agent,
-                            before=log.before, work=log.work, in_use=log.in_use,
-                            seen=log.seen, counts=log.counts)
         stats = dict(num_steps=final.steps, num_accepted_steps=final.accepted,
                      num_rejected_steps=final.rejected, num_segments=final.segments)
         return (final.ts[:n_saved], jax.tree_util.tree_map(lambda a: a[:n_saved], final.ys),
-                final.v, stats, passages, final.diagnosis)
+                final.v, stats, final.log, final.diagnosis)
 
     return jax.jit(solve)
 

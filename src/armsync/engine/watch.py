@@ -31,17 +31,19 @@ class Margins(NamedTuple):
     singular: jnp.ndarray
 
 
-def margins(t, v, segment: Segment, *, watch: bool, det=None) -> Margins:
+def margins(t, v, segment: Segment, *, watch: bool, det=None, desired=None) -> Margins:
     """The three stop margins at (t, flat v) (module docstring), with the limits of
-    ``segment.limits``; scalars. ``watch``: the singular watch is on. ``det``: the agents'
-    signed Jacobian measures at v, if already computed."""
+    ``segment.limits``; scalars. ``watch``: the singular watch is on. ``det`` (the agents'
+    signed Jacobian measures at v) and ``desired`` ((3, m): x_d, x_d', x_d'' at t), if
+    already computed."""
     limits = segment.limits
     speed_limit, desired_limit = limits.speed_limit, limits.desired_limit
     network = segment.problem.network
     m = network.n_agents * network.n_dof
     finite = jnp.all(jnp.isfinite(v[:2 * m]))
     speed = jnp.where(finite, 1.0 - jnp.max(jnp.abs(v[m:2 * m])) / speed_limit, -1.0)
-    xd = jnp.stack(desired_derivatives(segment.problem.desired, t))
+    xd = jnp.stack(desired_derivatives(segment.problem.desired, t)) if desired is None \
+        else desired
     desired = jnp.where(jnp.all(jnp.isfinite(xd)), 1.0 - jnp.max(jnp.abs(xd)) / desired_limit,
                         -1.0)
     if watch:
