@@ -21,7 +21,8 @@ import os
 import platform
 import time
 
-from armsync.design.synthesis import minimal_pinning, reachable_lambda_min, synthesize_gains
+from armsync.design.gains import synthesize_gains
+from armsync.design.pinning import minimal_pinning, reachable_lambda_min
 from armsync.graph import random_spanning_digraph
 from armsync.versions import versions
 

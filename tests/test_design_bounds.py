@@ -1,5 +1,6 @@
-"""Tests of armsync.design.bounds against independent NumPy computations written here from
-the paper's Section 5 formulas (theta_1..3 form of M and C, h, J), dense grids and samples,
+"""Tests of armsync.design.joint_bounds, armsync.design.trajectory_bounds and
+armsync.design.run_bounds against independent NumPy computations written here from the
+paper's Section 5 formulas (theta_1..3 form of M and C, h, J), dense grids and samples,
 finite differences, and a short simulated run."""
 
 import dataclasses
@@ -11,14 +12,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from armsync.design.bounds import (
+from armsync.design.joint_bounds import network_bounds, robot_bounds
+from armsync.design.run_bounds import conditioning_from_result, delta_from_result
+from armsync.design.trajectory_bounds import (
     BRANCHES,
-    conditioning_from_result,
-    delta_from_result,
     delta_ideal_motion,
     ideal_motion,
-    network_bounds,
-    robot_bounds,
     trajectory_conditioning,
 )
 from armsync.desired import Trajectory, paper_trajectory
@@ -47,7 +46,8 @@ FD_STEP = 1e-4
 FD_RTOL = 1e-5
 
 # Dense random sample of the n-link check: 50 blocks of 4096 (blocks because XLA:CPU was
-# seen to hang on single vmapped batches of >= 16384 items; see armsync.design.bounds.CHUNK).
+# seen to hang on single vmapped batches of >= 16384 items; see
+# armsync.design.bound_checks.CHUNK).
 SAMPLE_BLOCK = 4096
 SAMPLE_BLOCKS = 50
 

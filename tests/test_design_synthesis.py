@@ -1,4 +1,4 @@
-"""Tests of armsync.design.synthesis: (A1) gain synthesis and minimal pinning.
+"""Tests of armsync.design (eigen, gains, pinning): (A1) gain synthesis and minimal pinning.
 
 The paper's Section 5 numbers; SDP (cvxpy + CLARABEL) against the eigenvalue searches on
 random digraphs; per-agent gains against uniform ones; infeasibility reasons; minimal pinning
@@ -13,16 +13,10 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from armsync.design import synthesis
-from armsync.design.synthesis import (
-    DENSE_MAX_AGENTS,
-    DesignError,
-    lambda_min,
-    minimal_pinning,
-    reachable_lambda_min,
-    sym_laplacian,
-    synthesize_gains,
-)
+from armsync.design import gain_problem, gains
+from armsync.design.eigen import DENSE_MAX_AGENTS, lambda_min, sym_laplacian
+from armsync.design.gains import DesignError, synthesize_gains
+from armsync.design.pinning import minimal_pinning, reachable_lambda_min
 from armsync.errors import ArmsyncError
 from armsync.graph import Digraph, paper_graph, random_spanning_digraph
 
@@ -223,20 +217,20 @@ def test_sdp_answer_short_of_target_is_scaled_up():
     """The verification step: gains 1e-9 short of (A1) are scaled by the least 1 + 10^-j."""
     g = _graph(12, 0)
     P = g.pin(4)
-    prob = synthesis._validate(g, P, 1.0, "mix", (1.0, 1.0), False, None, None, None, None,
-                               "sdp", "CLARABEL")
+    prob = gain_problem.validate_gain_problem(g, P, 1.0, "mix", (1.0, 1.0), False, None, None,
+                                              None, None, "sdp", "CLARABEL")
     d = synthesize_gains(g, P, 1.0, objective="mix")
     c, k = d.c * (1 - 1e-9), d.k * (1 - 1e-9)
-    c2, k2, lam, nudge, status, notes = synthesis._verify(prob, c, k, "ok")
+    c2, k2, lam, nudge, status, notes = gains._verify(prob, c, k, "ok")
     assert status == "ok" and lam >= 1.0 and 0 < nudge <= 1e-8
     assert c2 == pytest.approx(c * (1 + nudge)) and "scaled by" in notes[0]
     # Far short: reported, not patched.
-    *_, status, notes = synthesis._verify(prob, 0.5 * d.c, 0.5 * d.k, "ok")
+    *_, status, notes = gains._verify(prob, 0.5 * d.c, 0.5 * d.k, "ok")
     assert status == "inaccurate" and "below target" in notes[-1]
     # Gains over a cap (a first-order solver's iterate) are clipped and reported.
-    capped = synthesis._validate(g, P, 1.0, "c", (1.0, 1.0), False, None, 5.0, None, None,
-                                 "sdp", "SCS")
-    c2, k2, lam, _, status, notes = synthesis._verify(capped, 10.0, 7.0 * P, "ok")
+    capped = gain_problem.validate_gain_problem(g, P, 1.0, "c", (1.0, 1.0), False, None, 5.0,
+                                                None, None, "sdp", "SCS")
+    c2, k2, lam, _, status, notes = gains._verify(capped, 10.0, 7.0 * P, "ok")
     assert np.all(k2 <= 5.0) and "exceed a cap" in notes[0]
     assert lam == pytest.approx(_eigmin(sym_laplacian(g), 10.0, 5.0 * P))
 

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from armsync.design.eigen import lambda_min, sym_laplacian
 from armsync.errors import DesignError
 from armsync.graph import Digraph
 
@@ -137,9 +138,8 @@ class TheoremCheck:
 
 
 def symmetric_part(laplacian) -> np.ndarray:
-    """L^S = (L + L^T) / 2 (Section 2.1)."""
-    L = np.asarray(laplacian, dtype=float)
-    return 0.5 * (L + L.T)
+    """L^S = (L + L^T) / 2 (Section 2.1), dense: :func:`armsync.design.eigen.sym_laplacian`."""
+    return sym_laplacian(np.asarray(laplacian, dtype=float))
 
 
 def a1_matrix(laplacian, c: float, k, eps: float) -> np.ndarray:
@@ -221,8 +221,12 @@ def check_theorem(
     if xi2 is not None:
         _positive(xi2, "xi2")
 
+    # lambda_min(c L^S + K) by the eigen-computation the synthesis verifies its gains with
+    # (armsync.design.eigen: LAPACK on the dense L^S, built as the synthesis builds it); the
+    # whole spectrum below is for the report.
+    LS = sym_laplacian(graph, sparse=False) if isinstance(graph, Digraph) else symmetric_part(L)
+    a1_lhs = lambda_min(LS, c, k) - 0.5 * eps
     eigs = np.linalg.eigvalsh(a1_matrix(L, c, k, eps))
-    a1_lhs = float(eigs[0])
     terms = xi2_lower_bound(eps, lam, bounds)
     xi2_min = max(terms)
     xi2_used = xi2_min if xi2 is None else float(xi2)

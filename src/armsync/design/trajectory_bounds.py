@@ -1,0 +1,343 @@
+"""Model bounds that Theorem 4.1 needs along the desired trajectory x_d.
+
+Along the desired trajectory: the smallest singular value of J on the inverse kinematics of
+x_d (per branch), and a sampled ESTIMATE of delta, the bound on ||Delta_i|| with
+Delta_i = M_i r_i' + C_i r_i (eq. (10), r_i from eq. (5)), on the ideal motion x_i = x_d. The
+theorem needs delta valid for all time; the estimate is a maximum over sampled instants and
+is labelled as such. The other estimate, along a simulated run, is in
+:mod:`armsync.design.run_bounds`; joint-space bounds are in :mod:`armsync.design.joint_bounds`.
+
+Inverse-kinematics branches. For the planar family every non-redundant case (2 links with
+task "position", 3 links with "pose") has det J = l1 l2 sin q2 and, at each reachable x, one
+solution (mod 2 pi) on each side of det J = 0. Branches are therefore named by the sign of
+det J: ``"det J > 0"`` is q2 in (0, pi), the "elbow" branch of the paper scenarios' q0.
+
+Bad arguments raise :class:`~armsync.errors.DesignError`; an arm that is not one
+:class:`AbstractArm`, or is redundant where a square Jacobian is needed, raises
+:class:`~armsync.errors.RobotError`. Both are ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from scipy.stats import qmc
+
+from armsync.design.bound_checks import (
+    CHUNK,
+    check_arm,
+    check_desired,
+    check_int,
+    check_square,
+    in_chunks,
+)
+from armsync.design.joint_bounds import Extremum
+from armsync.desired import Trajectory
+from armsync.errors import DesignError
+from armsync.io import json_ready
+from armsync.robots import AbstractArm
+
+BRANCHES = ("det J > 0", "det J < 0")
+_BRANCH_SIGNS = (1.0, -1.0)
+
+# Numerical IK: multi-start Gauss-Newton (tiny Levenberg damping, clipped steps) from
+# 2 * IK_SEED_PAIRS seeds, IK_ITERATIONS fixed iterations; a seed has converged when its
+# residual is below IK_TOL (m, or rad for the orientation). Quadratic convergence from within
+# ~0.5 rad takes < 10 iterations; the rest is for seeds that start far or near a singularity.
+IK_SEED_PAIRS = 8
+IK_ITERATIONS = 60
+IK_DAMPING = 1e-10
+IK_MAX_STEP = 0.5  # rad
+IK_TOL = 1e-9
+
+
+# --- result types -----------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class BranchExtremum:
+    """One inverse-kinematics branch's extremum over time (None: the branch was not solved
+    at any sample). ``n_unsolved`` counts reachable samples left out: no IK seed converged on
+    this branch there, or J(q_d) is exactly singular (the value is not finite)."""
+
+    branch: str
+    extremum: Extremum | None
+    n_unsolved: int = 0
+
+    def to_dict(self) -> dict:
+        return dict(branch=self.branch, n_unsolved=self.n_unsolved,
+                    extremum=None if self.extremum is None else self.extremum.to_dict())
+
+
+@dataclasses.dataclass(frozen=True)
+class IdealMotion:
+    """The perfectly tracking motion x_i = x_d sampled at ``ts``, per IK branch.
+
+    Shapes: B branches (``branches``), T times, n joints. Arrays are NaN where the branch is
+    not solved (``solved`` False), in particular where x_d is unreachable.
+
+    Attributes:
+        ts: (T,) [s].
+        reachable: (T,) x_d(t) inside the workspace.
+        solved: (B, T).
+        q, dq, ddq: (B, T, n) q_d, q_d' = J^{-1} x_d', q_d'' = J^{-1}(x_d'' - J' q_d').
+        sigma_min: (B, T) smallest singular value of J(q_d).
+        delta: (B, T, n) Delta = M(q_d) q_d'' + C(q_d, q_d') q_d' [N m] (eq. (10) with
+            x_i = x_d, so r_i = q_d' and r_i' = q_d'').
+        ik_method: how q_d was found.
+    """
+
+    ts: np.ndarray
+    branches: tuple[str, ...]
+    reachable: np.ndarray
+    solved: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    sigma_min: np.ndarray
+    delta: np.ndarray
+    ik_method: str
+
+    def to_dict(self) -> dict:
+        return dict(
+            ts=_float_lists(self.ts), branches=list(self.branches),
+            reachable=self.reachable.tolist(), solved=self.solved.tolist(),
+            q=_float_lists(self.q), dq=_float_lists(self.dq), ddq=_float_lists(self.ddq),
+            sigma_min=_float_lists(self.sigma_min), delta=_float_lists(self.delta),
+            ik_method=self.ik_method,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryConditioning:
+    """min over sampled t of sigma_min(J(q_d(t))) per IK branch of x_d on [t0, t1].
+
+    Where x_d leaves the workspace there is no q_d and sigma is undefined: those samples are
+    excluded from the minimum and listed in ``unreachable`` as (first, last) sample times of
+    each run of unreachable samples (``n_unreachable`` samples in all).
+    """
+
+    branches: tuple[BranchExtremum, ...]
+    t0: float
+    t1: float
+    n_times: int
+    ik_method: str
+    unreachable: tuple[tuple[float, float], ...]
+    n_unreachable: int
+
+    @property
+    def reachable(self) -> bool:
+        """x_d is inside the workspace at every sample."""
+        return self.n_unreachable == 0
+
+    def to_dict(self) -> dict:
+        return dict(
+            quantity="min_t sigma_min(J(q_d(t)))", branches=[b.to_dict() for b in self.branches],
+            t0=self.t0, t1=self.t1, n_times=self.n_times, ik_method=self.ik_method,
+            reachable=self.reachable, unreachable=[list(iv) for iv in self.unreachable],
+            n_unreachable=self.n_unreachable,
+            note=None if self.reachable else
+            "x_d leaves the workspace: no inverse kinematics and sigma undefined there",
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class IdealMotionDelta:
+    """ESTIMATE of delta on the perfectly tracking motion: per IK branch, the max over
+    sampled t of ||M(q_d) q_d'' + C(q_d, q_d') q_d'|| [N m] (eq. (10) with x_i = x_d; it does
+    not depend on lambda). A lower estimate of the smallest delta admissible for the arm:
+    any motion that tracks x_d exactly has this Delta, and sampling can miss the peak.
+    Unreachable samples are excluded and listed as in :class:`TrajectoryConditioning`."""
+
+    branches: tuple[BranchExtremum, ...]
+    t0: float
+    t1: float
+    n_times: int
+    ik_method: str
+    unreachable: tuple[tuple[float, float], ...]
+    n_unreachable: int
+    kind: str = "estimate"
+    label: str = "delta estimate: max_t ||Delta|| on the ideal motion x_i = x_d (sampled)"
+
+    def to_dict(self) -> dict:
+        return dict(
+            kind=self.kind, label=self.label, branches=[b.to_dict() for b in self.branches],
+            t0=self.t0, t1=self.t1, n_times=self.n_times, ik_method=self.ik_method,
+            unreachable=[list(iv) for iv in self.unreachable], n_unreachable=self.n_unreachable,
+        )
+
+
+# --- the desired trajectory: inverse kinematics and the ideal motion ----------------------
+def _ik_residual(arm: AbstractArm, q, x):
+    return arm.task_difference(arm.position(q), x)
+
+
+def _ik_seeds(n):
+    """Seeds in pairs mirrored in q2..qn (q -> (q1, -q2, ..., -qn)), so both signs of
+    det J = l1 l2 sin q2 start somewhere."""
+    sobol = qmc.Sobol(n, scramble=True, rng=np.random.default_rng(0))
+    half = -np.pi + 2 * np.pi * sobol.random(IK_SEED_PAIRS)
+    mirror = half.copy()
+    mirror[:, 1:] *= -1
+    return jnp.asarray(np.concatenate([half, mirror]))
+
+
+def _ik_numeric(arm: AbstractArm, x, seeds):
+    """Multi-start Gauss-Newton IK: per branch, one converged seed with that sign of det J."""
+    eye = jnp.eye(arm.n_dof)
+
+    def solve(q0):
+        def step(_, q):
+            jac = arm.jacobian(q)
+            dq = -jnp.linalg.solve(jac.T @ jac + IK_DAMPING * eye,
+                                   jac.T @ _ik_residual(arm, q, x))
+            norm = jnp.linalg.norm(dq)
+            return q + dq * jnp.minimum(1.0, IK_MAX_STEP / jnp.maximum(norm, 1e-300))
+
+        q = lax.fori_loop(0, IK_ITERATIONS, step, q0)
+        return q, jnp.linalg.norm(_ik_residual(arm, q, x)), jnp.linalg.det(arm.jacobian(q))
+
+    qs, residual, det = jax.vmap(solve)(seeds)
+    converged = residual < IK_TOL
+    picked, solved = [], []
+    for sign in _BRANCH_SIGNS:
+        ok = converged & (sign * det > 0)
+        picked.append(qs[jnp.argmax(ok)])
+        solved.append(jnp.any(ok))
+    return jnp.stack(picked), jnp.stack(solved), jnp.any(converged)
+
+
+def _motion_at(arm: AbstractArm, q, x_dot, x_ddot):
+    """q_d', q_d'', sigma_min(J), Delta at one configuration of the ideal motion."""
+    jac = arm.jacobian(q)
+    dq = jnp.linalg.solve(jac, x_dot)
+    jac_dot = jax.jvp(arm.jacobian, (q,), (dq,))[1]
+    ddq = jnp.linalg.solve(jac, x_ddot - jac_dot @ dq)
+    delta = arm.mass_matrix(q) @ ddq + arm.coriolis(q, dq) @ dq
+    sigma = jnp.linalg.svd(jac, compute_uv=False)[-1]
+    return dq, ddq, sigma, delta
+
+
+@jax.jit
+def _ideal_motion_arrays(arm, desired, ts):
+    seeds = _ik_seeds(arm.n_dof)
+
+    def at(t):
+        x, x_dot, x_ddot = desired.evaluate(t)
+        closed = arm.inverse_kinematics(x)
+        qs, solved, reachable = closed if closed is not None else _ik_numeric(arm, x, seeds)
+        qs = jnp.mod(qs + jnp.pi, 2 * jnp.pi) - jnp.pi  # report q_d in [-pi, pi)
+        dq, ddq, sigma, delta = jax.vmap(lambda q: _motion_at(arm, q, x_dot, x_ddot))(qs)
+        return qs, dq, ddq, sigma, delta, solved, reachable
+
+    return jax.vmap(at)(ts)
+
+
+def ideal_motion(arm: AbstractArm, desired: Trajectory, ts) -> IdealMotion:
+    """The perfectly tracking motion q_d(t) (x_i = x_d) at the times ``ts`` [s], per IK
+    branch, with q_d', q_d'', sigma_min(J(q_d)) and Delta (eq. (10) with r = q_d').
+
+    Non-redundant arms only (n_dof == task_dim). The 2-link position task uses the law of
+    cosines (both elbow branches); other cases multi-start Gauss-Newton at every sample
+    (vectorised over time), one solution per sign of det J. Derivatives are exact:
+    q_d' = J^{-1} x_d', q_d'' = J^{-1}(x_d'' - J' q_d') with J' by a jvp of ``arm.jacobian``.
+    """
+    check_arm(arm, "arm")
+    check_square(arm, "ideal_motion")
+    check_desired(desired, arm)
+    ts = np.asarray(ts, dtype=float)
+    if ts.ndim != 1 or ts.size == 0 or not np.all(np.isfinite(ts)):
+        raise DesignError(f"ts has shape {ts.shape}: expected a non-empty 1-D array of finite "
+                          "times [s]")
+    closed = arm.inverse_kinematics(jnp.zeros(arm.task_dim)) is not None
+    problems = len(BRANCHES) if closed else 2 * IK_SEED_PAIRS  # IK problems per time
+    out = in_chunks(_ideal_motion_arrays, (arm, desired), (ts,), size=CHUNK // problems)
+    qs, dq, ddq, sigma, delta, solved, reachable = out
+    solved = np.swapaxes(solved, 0, 1)  # (B, T)
+
+    def branch_major(a):
+        a = np.moveaxis(a, 1, 0).copy()
+        a[~solved] = np.nan
+        return a
+
+    return IdealMotion(
+        ts=ts, branches=BRANCHES, reachable=reachable, solved=solved,
+        q=branch_major(qs), dq=branch_major(dq), ddq=branch_major(ddq),
+        sigma_min=branch_major(sigma), delta=branch_major(delta),
+        ik_method=f"closed form ({type(arm).__name__}.inverse_kinematics)" if closed
+        else f"Gauss-Newton, {2 * IK_SEED_PAIRS} seeds, tol {IK_TOL:g}",
+    )
+
+
+def trajectory_conditioning(arm: AbstractArm, desired: Trajectory, t0: float, t1: float, *,
+                            n_times: int = 2001) -> TrajectoryConditioning:
+    """min over ``n_times`` evenly spaced t in [t0, t1] of sigma_min(J(q_d(t))), per IK
+    branch, with the time and q_d where attained; unreachable samples are reported, not
+    folded in. This is how far from singular the exact J^{-1} of eqs. (5), (6), (9) is when
+    tracking is perfect. Redundant arms raise :class:`RobotError` (the IK is not unique:
+    use :func:`conditioning_from_result` on a run)."""
+    motion = _sampled_motion(arm, desired, t0, t1, n_times, "trajectory_conditioning")
+    branches = tuple(
+        _branch_extremum(motion, b, motion.sigma_min[b], np.nanargmin)
+        for b in range(len(motion.branches))
+    )
+    return TrajectoryConditioning(branches, float(t0), float(t1), n_times, motion.ik_method,
+                                  *_unreachable_runs(motion))
+
+
+def delta_ideal_motion(arm: AbstractArm, desired: Trajectory, t0: float, t1: float, *,
+                       n_times: int = 2001) -> IdealMotionDelta:
+    """ESTIMATE of delta (eq. (10)) on the perfectly tracking motion, per IK branch: the max
+    over ``n_times`` evenly spaced t in [t0, t1] of ||M(q_d) q_d'' + C(q_d, q_d') q_d'|| [N m]
+    with the time. Independent of lambda; a lower estimate of the smallest admissible delta
+    (the theorem needs a bound for all t and all motions, not sampled values). Redundant arms
+    raise :class:`RobotError`."""
+    motion = _sampled_motion(arm, desired, t0, t1, n_times, "delta_ideal_motion")
+    norms = np.linalg.norm(motion.delta, axis=-1)
+    branches = tuple(
+        _branch_extremum(motion, b, norms[b], np.nanargmax) for b in range(len(motion.branches))
+    )
+    return IdealMotionDelta(branches, float(t0), float(t1), n_times, motion.ik_method,
+                            *_unreachable_runs(motion))
+
+
+def _sampled_motion(arm, desired, t0, t1, n_times, caller):
+    check_arm(arm, "arm")
+    check_square(arm, caller)
+    for name, value in (("t0", t0), ("t1", t1)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                             np.integer)) \
+                or not math.isfinite(value):
+            raise DesignError(f"{name} = {value!r}: expected a finite time [s]")
+    if not t1 > t0:
+        raise DesignError(f"t1 = {t1!r} is not after t0 = {t0!r}: expected t1 > t0")
+    n_times = check_int(n_times, "n_times", minimum=2)
+    return ideal_motion(arm, desired, np.linspace(float(t0), float(t1), n_times))
+
+
+def _branch_extremum(motion: IdealMotion, b: int, values, arg) -> BranchExtremum:
+    usable = motion.solved[b] & np.isfinite(values)  # not finite: J exactly singular there
+    n_unsolved = int(np.sum(motion.reachable & ~usable))
+    if not usable.any():
+        return BranchExtremum(motion.branches[b], None, n_unsolved)
+    i = int(arg(np.where(usable, values, np.nan)))
+    extremum = Extremum(float(values[i]), tuple(map(float, motion.q[b, i])),
+                        t=float(motion.ts[i]))
+    return BranchExtremum(motion.branches[b], extremum, n_unsolved)
+
+
+def _unreachable_runs(motion: IdealMotion):
+    """((first, last) sample time of each run of unreachable samples, their count)."""
+    bad = ~motion.reachable
+    edges = np.diff(np.concatenate([[0], bad.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    runs = tuple((float(motion.ts[a]), float(motion.ts[b])) for a, b in zip(starts, stops))
+    return runs, int(bad.sum())
+
+
+def _float_lists(a):
+    """Nested lists of floats with NaN as None (:func:`armsync.io.json_ready`)."""
+    return json_ready(np.asarray(a, dtype=float))
