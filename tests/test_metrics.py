@@ -1,4 +1,4 @@
-"""compute_metrics and json_safe on hand-built results whose metrics are known by hand."""
+"""compute_metrics and json_ready on hand-built results whose metrics are known by hand."""
 
 import json
 import math
@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from armsync.metrics import compute_metrics, json_safe
+from armsync.io import json_ready, json_text
+from armsync.metrics import compute_metrics
 from armsync.result import Result, Status
 
 # The hand values below are sums of a few decimals; float64 reproduces them to ~1e-16
@@ -166,13 +167,42 @@ def test_no_work_instant_after_t0_gives_none_for_the_work_maximum_only():
     assert close(m["overall"]["max_error_after_t0_rest"], 0.30)
 
 
-def test_json_safe_replaces_non_finite_floats_by_none():
+def test_json_ready_replaces_non_finite_floats_by_none():
     obj = {"a": math.inf, "b": [-math.inf, 1.5, (math.nan, 2)], "c": np.float64(np.nan),
            "d": {"e": "text", "f": True, "g": None, "h": 3}}
-    safe = json_safe(obj)
+    safe = json_ready(obj)
     assert safe == {"a": None, "b": [None, 1.5, [None, 2]], "c": None,
                     "d": {"e": "text", "f": True, "g": None, "h": 3}}
     json.dumps(safe, allow_nan=False)
+
+
+def test_json_ready_turns_numpy_dataclasses_and_to_dict_into_python():
+    import dataclasses
+    from pathlib import Path
+
+    @dataclasses.dataclass
+    class Point:
+        x: float
+        tags: tuple
+
+    class Report:
+        def to_dict(self):
+            return {"k": np.array([1, 2], dtype=np.int32)}
+
+    obj = {"a": np.array([[1.0, np.inf], [np.nan, -0.5]]), "b": np.float32(np.nan),
+           "c": np.int64(7), "d": np.bool_(True), np.int64(3): "int key",
+           "p": Point(np.float64(2.5), (np.inf, "t")), "r": Report(), "path": Path("x/y")}
+    safe = json_ready(obj)
+    assert safe == {"a": [[1.0, None], [None, -0.5]], "b": None, "c": 7, "d": True,
+                    3: "int key", "p": {"x": 2.5, "tags": [None, "t"]}, "r": {"k": [1, 2]},
+                    "path": "x/y"}
+    assert type(safe["c"]) is int and type(safe["d"]) is bool
+    assert np.isinf(obj["a"][0, 1])  # the input is not modified
+    assert json.loads(json_text(obj))["3"] == "int key"
+
+
+def test_json_text_is_indented_strict_json_with_a_final_newline():
+    assert json_text({"a": [1, math.nan]}) == '{\n  "a": [\n    1,\n    null\n  ]\n}\n'
 
 
 @pytest.mark.parametrize("bad_agent", [0, 1])
@@ -183,7 +213,7 @@ def test_metrics_of_a_diverged_run_pass_strict_json(bad_agent):
     m = compute_metrics(make_result(err=err, status=status), settle_time=1.0)
     with pytest.raises(ValueError):
         json.dumps(m, allow_nan=False)
-    safe = json_safe(m)
+    safe = json_ready(m)
     json.dumps(safe, allow_nan=False)
     # The overall worst is undefined (None), whichever agent diverged; the other agent's
     # values survive.

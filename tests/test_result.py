@@ -1,5 +1,5 @@
-"""Result files (NetCDF, CSV), atomic writes, the effort integral and provenance, from one
-short real run."""
+"""Result files (NetCDF, CSV), atomic writes (armsync.io), the effort integral and
+provenance, from one short real run."""
 
 import copy
 import csv
@@ -12,6 +12,7 @@ import pytest
 import xarray as xr
 
 import armsync.result as result_module
+from armsync.io import atomic_write, write_json, write_text_atomic
 from armsync.scenario import load_scenario, run_scenario, scenario_from_dict
 
 # The effort state is integrated at rtol 1e-11; between consecutive saved instants it may
@@ -148,8 +149,9 @@ def _listing(folder):
 def test_writes_leave_no_temporary_files_and_usual_permissions(result, tmp_path):
     result.save_netcdf(tmp_path / "result.nc")
     result.save_csv(tmp_path / "result.csv")
-    result_module.write_text_atomic(tmp_path / "note.txt", "hello\n")
-    assert _listing(tmp_path) == ["note.txt", "result.csv", "result.nc"]
+    write_text_atomic(tmp_path / "note.txt", "hello\n")
+    write_json(tmp_path / "note.json", {"a": 1})
+    assert _listing(tmp_path) == ["note.json", "note.txt", "result.csv", "result.nc"]
     umask = os.umask(0)
     os.umask(umask)
     for name in _listing(tmp_path):  # not mkstemp's 0600
@@ -192,6 +194,37 @@ def test_failing_netcdf_writer_leaves_the_existing_file(result, tmp_path, monkey
         result.save_netcdf(path)
     assert path.read_bytes() == before
     assert _listing(tmp_path) == ["result.nc"]
+
+
+def test_atomic_write_creates_missing_folders_and_returns_the_path(tmp_path):
+    path = atomic_write(str(tmp_path / "a" / "b" / "x.bin"),
+                        lambda tmp: open(tmp, "wb").write(b"data"))
+    assert path == tmp_path / "a" / "b" / "x.bin"
+    assert path.read_bytes() == b"data"
+    assert _listing(path.parent) == ["x.bin"]
+
+
+def test_failing_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    path = write_text_atomic(tmp_path / "note.txt", "old\n")
+
+    def breaks(tmp):
+        with open(tmp, "w") as fh:
+            fh.write("partial")
+        raise KeyboardInterrupt  # BaseException too: the temporary file still goes
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(path, breaks)
+    assert path.read_text() == "old\n"
+    assert _listing(tmp_path) == ["note.txt"]
+
+
+def test_write_json_is_strict_and_refuses_what_it_cannot_write(tmp_path):
+    path = write_json(tmp_path / "m.json", {"x": np.array([1.0, np.nan]), "inf": np.inf})
+    assert path.read_text() == '{\n  "x": [\n    1.0,\n    null\n  ],\n  "inf": null\n}\n'
+    with pytest.raises(TypeError):
+        write_json(path, {"bad": object()})
+    assert json.loads(path.read_text()) == {"x": [1.0, None], "inf": None}
+    assert _listing(tmp_path) == ["m.json"]
 
 
 # --- effort, timings, provenance ----------------------------------------------------------

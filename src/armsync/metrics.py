@@ -7,8 +7,6 @@ claim ||x_i - x_d|| <= 0.03 "for t >= T0" is what ``max_error_after_t0`` measure
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from armsync.result import Result
@@ -19,7 +17,8 @@ def _max_or_none(values: np.ndarray):
 
 
 def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict:
-    """Per-agent and overall metrics as a JSON-ready dict.
+    """Per-agent and overall metrics as a plain dict (Python numbers; a diverged run may
+    leave NaN or inf in it: :func:`armsync.io.write_json` writes those as null).
 
     Args:
         result: a simulation result.
@@ -91,14 +90,3 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         agents=per_agent,
         singular_passages=[dict(p) for p in result.passages],
     )
-
-
-def json_safe(obj):
-    """Replace non-finite floats by None so the output is strict JSON."""
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj

@@ -16,7 +16,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from armsync.result import Result, _atomic_write
+from armsync.io import atomic_write
+from armsync.result import Result
 
 # Log axes cannot show 0 and matplotlib drops nonpositive points, which would cut the curve
 # wherever an error is exactly zero (e.g. at t0 when x_i(0) = x_d(0)). 1e-16 is about
@@ -39,7 +40,7 @@ def _save(fig: Figure, path) -> Path:
     def write(tmp):
         fig.savefig(tmp, format=fmt, dpi=DPI)
 
-    return _atomic_write(path, write)
+    return atomic_write(path, write)
 
 
 def _labels(result: Result, labels) -> list[str]:

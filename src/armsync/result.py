@@ -10,11 +10,11 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from armsync.io import atomic_write
 
 # "interrupted": a run of a block-diagonal batch ("stack" mode) stopped by another run.
 STATUS_CODES = ("ok", "singular", "diverged", "desired", "stalled", "max_steps", "failed",
@@ -175,7 +175,7 @@ class Result:
     def save_netcdf(self, path) -> Path:
         """Write the Dataset to ``path`` atomically (temporary file, then rename)."""
         ds = self.to_xarray()
-        return _atomic_write(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+        return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
 
     def save_csv(self, path) -> Path:
         """Long format, one row per (time, agent): t, agent, x_1..x_m, xd_1..xd_m, error."""
@@ -198,32 +198,5 @@ class Result:
                              *xd, repr(float(err[it, i]))]
                         )
 
-        return _atomic_write(Path(path), write)
+        return atomic_write(path, write)
 
-
-def _atomic_write(path: Path, write) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        # mkstemp creates 0600; results are meant to be shared like any other file.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def write_text_atomic(path, text: str) -> Path:
-    """Write text to ``path`` atomically."""
-
-    def write(tmp):
-        with open(tmp, "w") as fh:
-            fh.write(text)
-
-    return _atomic_write(Path(path), write)

@@ -10,7 +10,6 @@ synthesised design to set the measured ultimate error against the bound eps_*.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -18,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from armsync.design import bounds as bnd
-from armsync.design import synthesis as syn
+from armsync.design.gains import synthesize_gains
+from armsync.design.joint_bounds import robot_bounds
+from armsync.design.pinning import minimal_pinning
+from armsync.design.run_bounds import delta_from_result
 from armsync.design.theorem import (
     ModelBounds,
     TheoremCheck,
@@ -27,9 +28,11 @@ from armsync.design.theorem import (
     design_xi,
     longest_rest,
 )
+from armsync.design.trajectory_bounds import delta_ideal_motion, trajectory_conditioning
 from armsync.errors import ArmsyncError, DesignError
-from armsync.metrics import compute_metrics, json_safe
-from armsync.result import Result, write_text_atomic
+from armsync.io import write_json, write_text_atomic
+from armsync.metrics import compute_metrics
+from armsync.result import Result
 from armsync.scenario import run_scenario
 from armsync.scenario.edit import scenario_toml, with_gains
 from armsync.scenario.schema import PRINTED_FIGURES, Scenario
@@ -129,11 +132,11 @@ def _robot_bounds(scenario: Scenario) -> tuple[dict, dict]:
     for name, arm in zip(scenario.robot_names, scenario.arms, strict=True):
         if name in robots:
             continue
-        rb = bnd.robot_bounds(arm)
+        rb = robot_bounds(arm)
         entry = dict(agents=_agents_of(scenario, name), bounds=rb.to_dict(), _rb=rb)
         try:
-            cond = bnd.trajectory_conditioning(arm, scenario.desired, t0, t1)
-            ideal = bnd.delta_ideal_motion(arm, scenario.desired, t0, t1)
+            cond = trajectory_conditioning(arm, scenario.desired, t0, t1)
+            ideal = delta_ideal_motion(arm, scenario.desired, t0, t1)
         except ArmsyncError as exc:  # e.g. a redundant arm: no unique inverse kinematics
             entry["conditioning"] = entry["delta_ideal"] = dict(error=str(exc))
         else:
@@ -184,8 +187,8 @@ def _delta_estimates(scenario: Scenario, robots: dict, *, simulate: bool, log) -
                                  "motion (a lower estimate of any valid delta)")
     if simulate:
         result, variant = _run_for_delta(scenario, log)
-        est = bnd.delta_from_result(result, scenario.arms, scenario.desired,
-                                    scenario.control.lam)
+        est = delta_from_result(result, scenario.arms, scenario.desired,
+                                scenario.control.lam)
         out["simulation"] = est.to_dict()
         sampled = None if est.delta is None else est.delta.value
         unbounded = unbounded_delta(result, sampled)
@@ -330,21 +333,21 @@ def _synthesis(scenario, eps, rho, bounds: ModelBounds, omega1, omega2, objectiv
         f"xi1 {xi['xi1']:.4g}, xi2 {xi['xi2'] if xi['xi2'] is None else round(xi['xi2'], 4)},"
         f" target lambda_min(c L^S + K) >= {target:.6g}")
     method = "bisection" if uniform_k and scenario.n_agents > 200 else "sdp"
-    gains = syn.synthesize_gains(scenario.graph, ctl.pinned, target, objective=objective,
-                                 weights=weights, uniform_k=uniform_k, c_max=c_max,
-                                 k_max=k_max, method=method)
+    gains = synthesize_gains(scenario.graph, ctl.pinned, target, objective=objective,
+                             weights=weights, uniform_k=uniform_k, c_max=c_max,
+                             k_max=k_max, method=method)
     out["gains"] = gains.to_dict()
     if uniform_k and method == "sdp":
-        cross = syn.synthesize_gains(scenario.graph, ctl.pinned, target, objective=objective,
-                                     weights=weights, uniform_k=True, c_max=c_max,
-                                     k_max=k_max, method="bisection") if objective != "mix" \
+        cross = synthesize_gains(scenario.graph, ctl.pinned, target, objective=objective,
+                                 weights=weights, uniform_k=True, c_max=c_max,
+                                 k_max=k_max, method="bisection") if objective != "mix" \
             else None
         if cross is not None:
             out["bisection_cross_check"] = cross.to_dict()
     if c_max is not None and k_max is not None:
         out["minimal_pinning"] = {
-            m: syn.minimal_pinning(scenario.graph, target, c_max=c_max, k_max=k_max,
-                                   method=m).to_dict()
+            m: minimal_pinning(scenario.graph, target, c_max=c_max, k_max=k_max,
+                               method=m).to_dict()
             for m in (("exact", "greedy", "remark") if scenario.n_agents <= 14
                       else ("greedy", "remark"))}
     if not gains.ok:
@@ -378,7 +381,7 @@ def _criteria_vs_simulation(synth: Scenario, eps, bounds: ModelBounds, xi, omega
         result = run_scenario(synth)
     metrics = compute_metrics(result, settle_time=synth.settle_time)
     measured = metrics["overall"]["max_error_after_t0"]
-    est = bnd.delta_from_result(result, synth.arms, synth.desired, synth.control.lam)
+    est = delta_from_result(result, synth.arms, synth.desired, synth.control.lam)
     sampled = None if est.delta is None else est.delta.value
     unbounded = unbounded_delta(result, sampled)
     rows = []
@@ -416,19 +419,10 @@ def write_design(report: dict, out_dir) -> dict:
         files["scenario"] = str(path)
     saved = _jsonable(report)
     saved["files"] = files
-    write_text_atomic(out / "design.json",
-                      json.dumps(json_safe(saved), indent=2, default=_json_default) + "\n")
+    write_json(out / "design.json", saved)
     write_text_atomic(out / "design.md", format_design(report) + "\n")
     files.update(json=str(out / "design.json"), markdown=str(out / "design.md"))
     return files
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
 
 
 def _jsonable(report: dict) -> dict:

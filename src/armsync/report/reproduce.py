@@ -11,16 +11,15 @@ configuration that nothing watched (legal, not a stop), are listed after the cla
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from armsync.graph import Digraph
-from armsync.metrics import json_safe
+from armsync.io import write_json, write_text_atomic
 from armsync.report.run_outputs import write_run
-from armsync.result import Result, write_text_atomic
+from armsync.result import Result
 from armsync.scenario import load_scenario, run_scenario
 
 PAPER_SCENARIOS = ("paper-fig4", "paper-fig5", "paper-continuous")
@@ -93,7 +92,7 @@ def reproduce_paper(out_dir, *, progress: bool = False,
 
     claims = paper_claims(runs)
     report = dict(claims=claims, runs=runs, figures=figures)
-    write_text_atomic(out / "reproduce.json", json.dumps(json_safe(report), indent=2) + "\n")
+    write_json(out / "reproduce.json", report)
     table = (HEADER + "\n\n" + format_claims(claims) + "\n\n## Where each run ended\n\n"
              + format_stops(runs) + "\n\n## Passages through singular configurations (not "
              "stops)\n\n" + PASSAGES_TEXT + "\n\n" + format_passages_table(runs)

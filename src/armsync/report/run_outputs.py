@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from armsync.metrics import compute_metrics, json_safe
-from armsync.result import Result, write_text_atomic
+from armsync.io import write_json
+from armsync.metrics import compute_metrics
+from armsync.result import Result
 
 
 def format_passages(passages: list[dict], total: int | None = None, *, limit: int = 8) -> str:
@@ -42,5 +42,5 @@ def write_run(result: Result, out_dir, *, settle_time: float, csv: bool = False,
         files["csv"] = str(result.save_csv(out / f"{stem}.csv"))
     metrics["files"] = files
     name = "metrics.json" if stem == "result" else f"{stem}-metrics.json"
-    write_text_atomic(out / name, json.dumps(json_safe(metrics), indent=2) + "\n")
+    write_json(out / name, metrics)
     return metrics

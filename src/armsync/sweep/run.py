@@ -27,11 +27,10 @@ import numpy as np
 
 from armsync.engine import Variation, jacobian_measures, simulate_batch
 from armsync.errors import ScenarioError
-from armsync.metrics import json_safe
-from armsync.result import _atomic_write, write_text_atomic
+from armsync.io import atomic_write, write_json
 from armsync.scenario import build_control, build_network, scenario_from_dict
 from armsync.scenario.schema import Scenario
-from armsync.schedule import RandomAperiodic
+from armsync.schedules import RandomAperiodic
 from armsync.sweep.spec import Vary, draw, grid_points, indexed_gain, indexed_state, param_name
 from armsync.versions import versions
 
@@ -278,7 +277,7 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
                    chunk_size=chunk_size, n_chunks=n_chunks, mode=mode, workers=workers,
                    redrawn_starts=plan.redrawn_starts, versions=versions(),
                    solver=dataclasses.asdict(scenario.solver))
-    write_text_atomic(manifest, json.dumps(json_safe(summary), indent=2) + "\n")
+    write_json(manifest, summary)
     if len(todo) < n_chunks:
         log(f"resuming: {n_chunks - len(todo)} of {n_chunks} chunks already done")
     start = time.perf_counter()
@@ -307,7 +306,7 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
         worker_cores=[t["cores"] for t in timings],
         status_counts={k: int(v) for k, v in table["status"].value_counts().items()},
         files=dict(table=str(out / "runs.parquet"), manifest=str(manifest)))
-    write_text_atomic(manifest, json.dumps(json_safe(summary), indent=2) + "\n")
+    write_json(manifest, summary)
     return summary
 
 
@@ -367,7 +366,7 @@ def _run_chunk(job: dict, index: int, *, scenario: Scenario | None = None,
     frame["compile_s"] = batch.timings["compile_s"]
     frame["chunk_run_s"] = batch.timings["run_s"]
     out = Path(_out_of(job))
-    _atomic_write(_chunk_path(out, index), lambda tmp: frame.to_parquet(tmp, index=False))
+    atomic_write(_chunk_path(out, index), lambda tmp: frame.to_parquet(tmp, index=False))
     return dict(runs=hi - lo, compile_s=batch.timings["compile_s"],
                 run_s=batch.timings["run_s"], cores=_cores())
 
@@ -403,7 +402,7 @@ def _join(out: Path, n_chunks: int):
 
     frames = [pd.read_parquet(_chunk_path(out, i)) for i in range(n_chunks)]
     table = pd.concat(frames, ignore_index=True).sort_values("run", ignore_index=True)
-    _atomic_write(out / "runs.parquet", lambda tmp: table.to_parquet(tmp, index=False))
+    atomic_write(out / "runs.parquet", lambda tmp: table.to_parquet(tmp, index=False))
     return table
 
 
