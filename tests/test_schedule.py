@@ -1,23 +1,38 @@
-"""Tests of armsync.schedule: the paper's schedule, validation, random schedules, JAX indicator."""
+"""Tests of armsync.schedules: the paper's schedule, validation, random schedules, JAX
+indicator, the registry of kinds, and a kind defined in this file run from a TOML scenario."""
 
+import dataclasses
 import math
+import tomllib
+from collections.abc import Mapping
 from decimal import Decimal
+from importlib import resources
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import tomli_w
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armsync.errors import ScheduleError
-from armsync.schedule import (
+from armsync.errors import ScenarioError, ScheduleError
+from armsync.scenario import load_scenario, run_scenario
+from armsync.schedules import (
+    SCHEDULE_KINDS,
     AlwaysOn,
     Explicit,
     Periodic,
     RandomAperiodic,
+    Schedule,
+    check_real,
+    merge_intervals,
     paper_schedule,
+    register_schedule,
     schedule_from_dict,
+    schedule_from_table,
+    table_arguments,
     work_indicator,
 )
 
@@ -408,3 +423,140 @@ def test_loader_builds_each_kind():
 def test_loader_errors_name_the_field(d, match):
     with pytest.raises(ScheduleError, match=match):
         schedule_from_dict(d, field="scenario.schedule")
+
+
+def test_loader_is_the_registry():
+    assert {k: SCHEDULE_KINDS[k] for k in ("always", "periodic", "explicit", "random")} == {
+        "always": AlwaysOn, "periodic": Periodic, "explicit": Explicit, "random": RandomAperiodic}
+    assert schedule_from_table({"kind": "explicit", "work": [[0, 1]]}, "s") == Explicit([[0, 1]])
+    with pytest.raises(ScheduleError, match=r"^s\.kind = 'weekly': unknown; expected one of "
+                                            r"\[.*'always'.*'random'.*\]"):
+        schedule_from_table({"kind": "weekly"}, "s")
+
+
+def test_register_schedule_refuses_what_is_not_a_kind():
+    with pytest.raises(TypeError, match="not a Schedule subclass"):
+        register_schedule(type("NotASchedule", (), {"kind": "nothing"}))
+    with pytest.raises(TypeError, match="non-empty string"):
+        register_schedule(type("NoKind", (Explicit,), {"kind": ""}))
+    assert "nothing" not in SCHEDULE_KINDS and "" not in SCHEDULE_KINDS
+
+
+# ------------------------------------------------------------------ a kind defined here
+
+
+@dataclasses.dataclass(frozen=True)
+class Burst(Schedule):
+    """Work bursts of one ``length`` starting at the instants ``starts`` (increasing, each at
+    least ``length`` after the one before); rest elsewhere."""
+
+    starts: tuple
+    length: float
+    field: str = dataclasses.field(default="schedule", kw_only=True, repr=False, compare=False)
+    kind: ClassVar[str] = "burst-test"
+
+    def __post_init__(self):
+        f = self.field
+        length = check_real(self.length, f"{f}.length")
+        if length <= 0:
+            raise ScheduleError(f"{f}.length = {length!r}: must be > 0")
+        if not isinstance(self.starts, list | tuple) or not self.starts:
+            raise ScheduleError(f"{f}.starts = {self.starts!r}: expected a non-empty list")
+        starts = tuple(check_real(s, f"{f}.starts[{k + 1}]") for k, s in enumerate(self.starts))
+        for k in range(1, len(starts)):
+            if starts[k] < starts[k - 1] + length:
+                raise ScheduleError(
+                    f"{f}.starts[{k + 1}] = {starts[k]!r}: before the burst from "
+                    f"{f}.starts[{k}] ends at {starts[k - 1] + length!r}")
+        object.__setattr__(self, "starts", starts)
+        object.__setattr__(self, "length", length)
+
+    @classmethod
+    def from_table(cls, table: Mapping, field: str) -> "Burst":
+        return cls(**table_arguments(table, field, cls.kind, ("starts", "length")), field=field)
+
+    def parameters(self) -> dict:
+        return {"starts": list(self.starts), "length": self.length}
+
+    def intervals(self, t0, t1):
+        s = np.asarray(self.starts, dtype=np.float64)
+        iv = merge_intervals(np.stack([s, s + self.length], axis=1))
+        return iv[(iv[:, 1] >= t0) & (iv[:, 0] <= t1)]
+
+
+BURST_STARTS = [0.0, 0.5, 1.2]
+BURST_LENGTH = 0.2
+BURST_T1 = 1.5
+
+
+@pytest.fixture
+def burst_kind():
+    """Burst registered for the test and removed after it (the registry is process-wide)."""
+    assert Burst.kind not in SCHEDULE_KINDS
+    assert register_schedule(Burst) is Burst
+    yield Burst
+    del SCHEDULE_KINDS[Burst.kind]
+
+
+def burst_toml(schedule: dict | None = None, **control) -> str:
+    """The built-in paper-fig4 scenario as TOML text, with ``[schedule] kind = "burst-test"``,
+    the damped inverse (so no run stops at a singular configuration) and t1 = 1.5 s."""
+    text = resources.files("armsync.scenario.builtin").joinpath("paper-fig4.toml").read_text()
+    data = tomllib.loads(text)
+    data["name"] = "paper-fig4-burst"
+    data["schedule"] = schedule or {"kind": Burst.kind, "starts": BURST_STARTS,
+                                    "length": BURST_LENGTH}
+    data["control"].update(inverse="damped", **control)
+    data["simulation"]["t1"] = BURST_T1
+    data["output"]["settle_time"] = 1.0
+    return tomli_w.dumps(data)
+
+
+def test_new_kind_runs_from_a_toml_scenario(burst_kind, tmp_path):
+    path = tmp_path / "burst.toml"
+    path.write_text(burst_toml())
+    assert '[schedule]\nkind = "burst-test"' in path.read_text()
+    scenario = load_scenario(path)
+    assert isinstance(scenario.schedule, Burst)
+    assert scenario.schedule == Burst(BURST_STARTS, BURST_LENGTH)
+    result = run_scenario(scenario)
+    assert result.status.ok, result.status
+    assert result.t[-1] == BURST_T1
+    assert result.metadata["schedule"]["kind"] == "burst-test"
+    assert result.metadata["schedule"]["parameters"] == {"starts": BURST_STARTS,
+                                                         "length": BURST_LENGTH}
+    assert math.isclose(result.work_fraction, 3 * BURST_LENGTH / BURST_T1, rel_tol=1e-12)
+    # The saved work mask is the bursts' closed intervals [0, 0.2], [0.5, 0.7], [1.2, 1.4]
+    # (compared away from the boundaries, where a saved instant may sit an ulp either side).
+    t, work = np.asarray(result.t), np.asarray(result.work, dtype=bool)
+    bounds = np.array([[s, s + BURST_LENGTH] for s in BURST_STARTS]).ravel()
+    away = np.min(np.abs(t[:, None] - bounds[None, :]), axis=1) > 1e-9
+    want = np.any([(a <= t) & (t <= a + BURST_LENGTH) for a in BURST_STARTS], axis=0)
+    np.testing.assert_array_equal(work[away], want[away])
+    assert work[away].sum() > 100 and (~work[away]).sum() > 100
+
+
+@pytest.mark.parametrize(
+    "schedule, start, text",
+    [
+        ({"kind": "burst-test", "starts": [0.0, 0.1], "length": 0.2}, "schedule.starts[2] = 0.1",
+         "before the burst from schedule.starts[1] ends at 0.2"),
+        ({"kind": "burst-test", "starts": [0.0], "length": -1}, "schedule.length = -1.0",
+         "must be > 0"),
+        ({"kind": "burst-test", "starts": [0.0], "length": 0.2, "period": 1},
+         "schedule: unknown key(s) ['period'] for kind = 'burst-test'",
+         "allowed: ['kind', 'starts', 'length']"),
+        ({"kind": "burst-test", "starts": [0.0]}, "schedule: missing key(s) ['length']", ""),
+    ],
+)
+def test_new_kind_validates_its_table(burst_kind, schedule, start, text):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(tomllib.loads(burst_toml(schedule)))
+    assert str(info.value).startswith(start), str(info.value)
+    assert text in str(info.value)
+
+
+def test_new_kind_under_the_continuous_law_is_refused(burst_kind):
+    with pytest.raises(ScenarioError, match=r"^schedule\.kind = 'burst-test': control\.law = "
+                                            r"'continuous' applies law \(28\)"):
+        load_scenario(tomllib.loads(burst_toml(law="continuous")))
