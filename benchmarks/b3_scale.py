@@ -41,8 +41,8 @@ import baseline as bl  # noqa: E402
 
 from armsync.control.pinning import EdgeCoupling, PinningControl  # noqa: E402
 from armsync.desired import paper_trajectory  # noqa: E402
-from armsync.robots.planar import PlanarArm, stack_arms  # noqa: E402
-from armsync.schedule import AlwaysOn  # noqa: E402
+from armsync.robots import PlanarArm, stack_arms  # noqa: E402
+from armsync.schedules import AlwaysOn  # noqa: E402
 from armsync.engine import Network, SolverOptions, simulate  # noqa: E402
 
 
@@ -54,7 +54,7 @@ TARGET_ERROR = 1e-6  # m
 
 
 def designed_c(n):
-    from armsync.design.synthesis import synthesize_gains
+    from armsync.design.gains import synthesize_gains
 
     a = bl.random_network_arrays(n, seed=0)
     d = synthesize_gains(a["graph"], a["pinned"], A1_TARGET, objective="c", k_fixed=a["k"],

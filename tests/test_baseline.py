@@ -12,7 +12,7 @@ from jax.flatten_util import ravel_pytree
 
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.desired import paper_trajectory
-from armsync.robots.planar import paper_arms, stack_arms
+from armsync.robots import paper_arms, stack_arms
 from armsync.scenario import build_control, build_network, load_scenario, run_scenario
 from armsync.scenario.schema import scenario_from_dict
 from armsync.engine import Network, Problem, closed_loop

@@ -71,7 +71,7 @@ def test_one_singular_member_does_not_spoil_the_others():
     assert np.isnan(res.q[1][-1]).all() and np.isfinite(res.q[0]).all()
     ok = run_scenario(sc)
     np.testing.assert_allclose(res.q[0], ok.q, atol=BATCH_VS_SINGLE_ATOL)
-    from armsync.schedule import Explicit
+    from armsync.schedules import Explicit
 
     alone = run_scenario(dataclasses.replace(sc, schedule=Explicit([[0.0, 1.1], [1.15, 1.8]])))
     assert alone.status.code == "singular" and alone.status.agent == 6

@@ -6,7 +6,7 @@ import pytest
 
 from armsync._fastmath import det_small, solve_small
 from armsync.robots.planar import PlanarArm
-from armsync.schedule import RandomAperiodic, work_indicator
+from armsync.schedules import RandomAperiodic, work_indicator
 
 # Closed forms vs LAPACK: both are backward stable for these sizes, so they agree to a few
 # ulps times the condition number; the random matrices here have cond < 1e4.

@@ -312,3 +312,22 @@ def test_stacked_arms_vmap_like_individual_arms():
     assert_close(batched, np.stack(single), IDENTITY_RTOL, "coriolis_force")
     for i, arm in enumerate(arms):
         np.testing.assert_array_equal(unstack_arm(stacked, i).inertias, arm.inertias)
+
+
+# --- 6. the interface's default methods ----------------------------------------------------
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_interface_defaults_equal_the_closed_forms(n):
+    """AbstractArm's defaults, built from the rows alone (C by polarising C(q, v) v, which
+    needs Christoffel symbols symmetric in their last two indices), against PlanarArm's own
+    closed forms; and the structure a stacked arm reports."""
+    from armsync.robots import AbstractArm
+
+    arm = random_arm(n, 10 + n)
+    q, dq = random_states(np.random.default_rng(900 + n), n, count=4)
+    for qi, dqi in zip(q, dq):
+        for method, args in (("coriolis", (qi, dqi)), ("mass_matrix", (qi,)),
+                             ("jacobian", (qi,)), ("position", (qi,))):
+            default = getattr(AbstractArm, method)(arm, *args)
+            assert_close(default, getattr(arm, method)(*args), IDENTITY_RTOL, method)
+    stacked = stack_arms([arm, random_arm(n, 20 + n)])
+    assert stacked.batch_shape == (2,) and arm.batch_shape == ()

@@ -10,8 +10,8 @@ from armsync._fastmath import (det_rows, gram_rows, materialize, matrix_rows, ma
                                solve_rows, stack_matrix, transpose_times_rows, unit_like)
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.desired import Trajectory
-from armsync.robots.planar import PlanarArm, stack_arms
-from armsync.schedule import work_indicator
+from armsync.robots import PlanarArm, stack_arms
+from armsync.schedules import work_indicator
 from armsync.engine import Network, Problem, closed_loop
 from armsync.engine.closed_loop import Segment, flat_field
 from armsync.engine.layout import flatten, unflatten

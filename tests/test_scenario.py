@@ -17,7 +17,7 @@ from armsync.graph import Digraph
 from armsync.report.reproduce import PAPER_LAPLACIAN as PAPER_L  # the paper's L_A, as printed
 from armsync.robots.planar import paper_arms
 from armsync.scenario import builtin_names, load_scenario
-from armsync.schedule import AlwaysOn, Explicit, Periodic, RandomAperiodic
+from armsync.schedules import AlwaysOn, Explicit, Periodic, RandomAperiodic
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
@@ -343,10 +343,11 @@ def test_docs_toml_blocks_are_valid_toml():
 
 
 def test_docs_mention_every_schema_field():
+    from armsync.robots import PlanarArm
     from armsync.scenario import schema
 
     text = DOCS.read_text()
-    keys = (schema._TOP_KEYS | schema._ROBOT_KEYS | schema._AGENT_KEYS | schema._GRAPH_KEYS
+    keys = (schema._TOP_KEYS | PlanarArm.TABLE_KEYS | {"kind"} | schema._AGENT_KEYS | schema._GRAPH_KEYS
             | schema._DESIRED_KEYS | schema._CONTROL_KEYS | schema._SOLVER_KEYS
             | schema._SIMULATION_KEYS | schema._OUTPUT_KEYS | schema._DESIGN_KEYS
             | schema._PRINTED_BOUNDS_KEYS | set(schema.PRINTED_FIGURES)

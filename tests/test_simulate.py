@@ -12,11 +12,11 @@ import xarray as xr
 from armsync.control.pinning import PinningControl
 from armsync.errors import SimulationError
 from armsync.report.run_outputs import write_run
-from armsync.robots.planar import stack_arms
+from armsync.robots import stack_arms
 from armsync.scenario import build_control, build_network, load_scenario, run_scenario
 from armsync.scenario.run import replace_solver
 from armsync.scenario.schema import scenario_from_dict
-from armsync.schedule import AlwaysOn
+from armsync.schedules import AlwaysOn
 from armsync.engine import Problem, SolverOptions, clear_compiled, closed_loop, simulate
 
 from paper_reference import PaperNetwork, integrate_piecewise

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from armsync.control.pinning import EdgeCoupling, PinningControl
-from armsync.robots.planar import paper_arms, stack_arms
+from armsync.robots import paper_arms, stack_arms
 
 # Far from singular (|det J| >= 0.5 m^2, so sigma_min(J) >= 0.19 m) the damped inverse
 # differs from J^-1 by a factor mu^2 / sigma_min^2 <= 3e-5 for mu = 1e-3 m; the forms then

@@ -16,7 +16,6 @@ The tree is translated into nested closures over ``jnp`` functions, so an expres
 traceable, jit-able, vmap-able and differentiable in ``t`` and in its parameters.
 """
 
-from armsync import _jax  # noqa: F401
 
 import ast
 import dataclasses

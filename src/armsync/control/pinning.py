@@ -38,7 +38,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync import _jax  # noqa: F401
 from armsync._fastmath import gram_rows, materialize, solve_rows, transpose_times_rows
 from armsync.errors import SimulationError
 

@@ -33,7 +33,7 @@ from armsync.engine.solve import compile_once, compiled_solver, save_window
 from armsync.engine.status import TIE, diagnosis_dict, status_of
 from armsync.errors import SimulationError
 from armsync.result import Status
-from armsync.schedule import Schedule
+from armsync.schedules import Schedule
 
 VARIABLE_FIELDS = ("q0", "dq0", "k", "lam", "c", "desired_params", "work_starts",
                    "work_ends")

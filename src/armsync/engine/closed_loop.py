@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from armsync._fastmath import det_rows, gram_rows, materialize, matvec_rows, solve_rows, unit_like
 from armsync.control.pinning import EdgeCoupling, PinningControl
 from armsync.engine.layout import joint_matrix, state_rows
-from armsync.schedule import work_indicator
+from armsync.schedules import work_indicator
 
 
 class Network(eqx.Module):
@@ -37,7 +37,7 @@ class Network(eqx.Module):
 
 class Problem(eqx.Module):
     """One run's inputs on the hot path: the network, the law, x_d and the work intervals
-    (as :meth:`armsync.schedule.Schedule.as_arrays`)."""
+    (as :meth:`armsync.schedules.Schedule.as_arrays`)."""
 
     network: Network
     control: PinningControl

@@ -22,7 +22,7 @@ from armsync.engine.solve import compile_once, compiled_solver, save_window
 from armsync.engine.status import diagnosis_dict, status_of
 from armsync.errors import SimulationError
 from armsync.result import Result
-from armsync.schedule import Schedule, work_indicator
+from armsync.schedules import Schedule, work_indicator
 
 
 def save_times(t0: float, t1: float, dt: float) -> np.ndarray:

@@ -25,13 +25,14 @@ import optimistix as optx
 from jax.api_util import shaped_abstractify
 
 from armsync._initial_step import initial_step
+from armsync.config import ensure_configured
 from armsync.engine.closed_loop import (Problem, Segment, desired_derivatives, flat_field,
                                         flat_measures, metric_signals)
 from armsync.engine.guard import PassageLog, StepGuard
 from armsync.engine.options import SOLVERS, Limits, Setup
 from armsync.engine.progress import meter
 from armsync.engine.watch import Margins, margins, stop_value
-from armsync.schedule import work_indicator
+from armsync.schedules import work_indicator
 
 # Outcomes of the solve loop (``Outcome.code``).
 RUNNING, COMPLETED, STOPPED, BAD_FIELD, STALLED, BUDGET, FAILED = range(7)
@@ -315,6 +316,7 @@ def compile_once(fn, *args, key=()):
 
     Returns (compiled, reused). A structure with unhashable static data is compiled anew
     each time."""
+    ensure_configured()  # the persistent compilation cache, unless configured otherwise
     leaves, treedef = jax.tree_util.tree_flatten(args)
     signature = (key, treedef, tuple(shaped_abstractify(x) for x in leaves))
     try:

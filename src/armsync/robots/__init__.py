@@ -1,7 +1,10 @@
-"""Robot models. Each family is an equinox Module with the surface the closed loop needs:
-``mass_matrix``, ``coriolis``, ``coriolis_force``, ``gravity_torque``, ``position`` (h),
-``jacobian`` (J), ``n_dof`` and ``task_dim``."""
+"""Robot models behind one interface (:class:`armsync.robots.base.AbstractArm`), registered
+under their TOML ``kind`` (:data:`ROBOT_KINDS`). Built in: ``"planar"``
+(:class:`PlanarArm`)."""
 
-from armsync.robots.planar import PlanarArm, paper_arms, stack_arms, unstack_arm
+from armsync.robots.base import (ROBOT_KINDS, AbstractArm, register_robot, robot_from_table,
+                                 stack_arms, unstack_arm)
+from armsync.robots.planar import PlanarArm, paper_arms
 
-__all__ = ["PlanarArm", "paper_arms", "stack_arms", "unstack_arm"]
+__all__ = ["ROBOT_KINDS", "AbstractArm", "PlanarArm", "paper_arms", "register_robot",
+           "robot_from_table", "stack_arms", "unstack_arm"]

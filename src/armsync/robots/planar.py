@@ -26,22 +26,28 @@ than task coordinates the arm is redundant and armsync uses a pseudo-inverse of 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 
-from armsync import _jax  # noqa: F401
 from armsync._fastmath import materialize, sincos, stack_matrix
 from armsync.errors import RobotError
+from armsync.robots.base import AbstractArm, register_robot
+from armsync.validate import no_unknown, real, required, vector
 
 TASK_SPACES = ("position", "pose")
 STANDARD_GRAVITY = 9.81  # m/s^2
+# |cos q2| up to 1 + this is taken as reachable (and clipped) in the closed-form IK: a
+# trajectory designed to touch the workspace boundary must not be reported unreachable
+# because of round-off in l1^2 + l2^2.
+REACH_SLACK = 1e-12
 
 
-class PlanarArm(eqx.Module):
-    """A planar revolute arm with n links.
+@register_robot
+class PlanarArm(AbstractArm):
+    """A planar revolute arm with n links (``[robots.NAME] kind = "planar"``).
 
     Array fields have shape ``(n,)`` for one arm, or ``(N, n)`` when N heterogeneous arms of
     the same family are stacked into one pytree (see :func:`stack_arms`); the methods below
@@ -62,6 +68,38 @@ class PlanarArm(eqx.Module):
     inertias: jnp.ndarray
     gravity: jnp.ndarray
     task: str = eqx.field(static=True, default="position")
+
+    kind: ClassVar[str] = "planar"
+    FIRST_JOINT_SYMMETRY: ClassVar[bool] = True  # M and |J| depend on q_2..q_n only
+    TABLE_KEYS: ClassVar[frozenset] = frozenset(
+        {"link_lengths", "link_masses", "com_distances", "inertias", "gravity", "task"})
+
+    @classmethod
+    def from_table(cls, table: Mapping, field: str) -> PlanarArm:
+        """``[robots.NAME]`` with ``link_lengths``, ``link_masses``, ``com_distances``
+        (required), ``inertias``, ``gravity`` and ``task`` (optional)."""
+        no_unknown(table, field, cls.TABLE_KEYS | {"kind"}, error=RobotError)
+        required(table, ("link_lengths", "link_masses", "com_distances"), field,
+                 error=RobotError)
+        return cls.from_parameters(
+            link_lengths=table["link_lengths"], link_masses=table["link_masses"],
+            com_distances=table["com_distances"], inertias=table.get("inertias"),
+            gravity=table.get("gravity", STANDARD_GRAVITY), task=table.get("task", "position"),
+            field=field)
+
+    def describe(self) -> str:
+        return f"a {self.n_dof}-link arm with task {self.task!r}"
+
+    @property
+    def task_name(self) -> str:
+        return self.task
+
+    def task_difference(self, x, y):
+        """x - y, the orientation phi_n of the "pose" task wrapped into [-pi, pi)."""
+        d = x - y
+        if self.task == "pose":
+            d = d.at[2].set(jnp.mod(d[2] + jnp.pi, 2 * jnp.pi) - jnp.pi)
+        return d
 
     @classmethod
     def from_parameters(
@@ -91,8 +129,7 @@ class PlanarArm(eqx.Module):
             inert = masses * lc**2 / 3.0
         else:
             inert = _positive_vector(inertias, f"{field}.inertias", n, allow_zero=True)
-        if not np.isfinite(gravity) or gravity < 0:
-            raise RobotError(f"{field}.gravity = {gravity!r}: expected a finite number >= 0")
+        gravity = real(gravity, f"{field}.gravity", error=RobotError, ge=0)
         if task not in TASK_SPACES:
             raise RobotError(f"{field}.task = {task!r}: expected one of {', '.join(TASK_SPACES)}")
         task_dim = 2 if task == "position" else 3
@@ -303,6 +340,22 @@ class PlanarArm(eqx.Module):
             x.append(phi[-1])
         return x, jac
 
+    def inverse_kinematics(self, x):
+        """Closed form for 2 links and task "position" (law of cosines), else ``None``.
+        det J = l1 l2 sin q2, so the branch det J > 0 is the elbow q2 in (0, pi)."""
+        if self.n_dof != 2 or self.task != "position":
+            return None
+        l1, l2 = self.link_lengths[..., 0], self.link_lengths[..., 1]
+        cos2 = (x[0] ** 2 + x[1] ** 2 - l1**2 - l2**2) / (2 * l1 * l2)
+        reachable = jnp.abs(cos2) <= 1.0 + REACH_SLACK
+        elbow = jnp.arccos(jnp.clip(cos2, -1.0, 1.0))
+        qs = []
+        for sign in (1.0, -1.0):
+            q2 = sign * elbow
+            q1 = jnp.arctan2(x[1], x[0]) - jnp.arctan2(l2 * jnp.sin(q2), l1 + l2 * jnp.cos(q2))
+            qs.append(jnp.stack([q1, q2]))
+        return jnp.stack(qs), jnp.broadcast_to(reachable, (2,)), reachable
+
     def reach(self) -> jnp.ndarray:
         """Sum of link lengths [m]: no task-space point farther than this is reachable."""
         return jnp.sum(self.link_lengths, axis=-1)
@@ -322,19 +375,8 @@ def _upper_ones(n: int) -> jnp.ndarray:
 
 
 def _positive_vector(values, field: str, n: int | None = None, *, allow_zero: bool = False):
-    try:
-        arr = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise RobotError(f"{field} = {values!r}: expected a list of numbers") from None
-    if arr.ndim != 1 or arr.size == 0:
-        raise RobotError(f"{field} = {values!r}: expected a non-empty list of numbers")
-    if n is not None and arr.size != n:
-        raise RobotError(f"{field} has {arr.size} entries; expected {n} (one per link)")
-    for k, v in enumerate(arr):
-        if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-            bound = ">= 0" if allow_zero else "> 0"
-            raise RobotError(f"{field}[{k + 1}] = {float(v)!r}: expected a finite number {bound}")
-    return arr
+    bound = {"ge": 0.0} if allow_zero else {"gt": 0.0}
+    return vector(values, field, n, error=RobotError, what="one per link", **bound)
 
 
 def paper_arms() -> tuple[PlanarArm, PlanarArm]:
@@ -353,38 +395,3 @@ def paper_arms() -> tuple[PlanarArm, PlanarArm]:
         com_distances=[0.95 * lc1, 1.05 * lc2],
     )
     return first, second
-
-
-def stack_arms(arms: Sequence[PlanarArm]) -> PlanarArm:
-    """Stack N arms of the same number of links and task space into one pytree whose array
-    fields have a leading agent axis (so the closed loop vmaps instead of looping)."""
-    if not arms:
-        raise RobotError("at least one robot is needed")
-    n, task = arms[0].n_dof, arms[0].task
-    for i, arm in enumerate(arms):
-        if arm.n_dof != n or arm.task != task:
-            raise RobotError(
-                f"agents[{i + 1}] has a {arm.n_dof}-link arm with task {arm.task!r}; all agents "
-                f"of one network must share the number of links ({n}) and task space ({task!r}) "
-                "because the coupling adds their joint-space sliding variables"
-            )
-    return PlanarArm(
-        link_lengths=jnp.stack([a.link_lengths for a in arms]),
-        link_masses=jnp.stack([a.link_masses for a in arms]),
-        com_distances=jnp.stack([a.com_distances for a in arms]),
-        inertias=jnp.stack([a.inertias for a in arms]),
-        gravity=jnp.stack([a.gravity for a in arms]),
-        task=task,
-    )
-
-
-def unstack_arm(arms: PlanarArm, i: int) -> PlanarArm:
-    """Agent i's arm (0-based) from a stacked pytree."""
-    return PlanarArm(
-        link_lengths=arms.link_lengths[i],
-        link_masses=arms.link_masses[i],
-        com_distances=arms.com_distances[i],
-        inertias=arms.inertias[i],
-        gravity=arms.gravity[i],
-        task=arms.task,
-    )

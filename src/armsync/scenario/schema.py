@@ -20,8 +20,8 @@ from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling, Pinni
 from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
-from armsync.robots.planar import TASK_SPACES, PlanarArm, stack_arms
-from armsync.schedule import AlwaysOn, Schedule, schedule_from_dict
+from armsync.robots import AbstractArm, robot_from_table, stack_arms
+from armsync.schedules import AlwaysOn, Schedule, schedule_from_table
 from armsync.engine import (ERROR_NORMS, SAVE_MODES, SOLVERS, Network, SolverOptions,
                             singular_start)
 from armsync.engine.single import first_work_flag, segment_ends
@@ -31,8 +31,6 @@ BUILTIN_PACKAGE = "armsync.scenario.builtin"
 
 _TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "schedule",
              "control", "solver", "simulation", "output", "design"}
-_ROBOT_KEYS = {"kind", "link_lengths", "link_masses", "com_distances", "inertias", "gravity",
-               "task"}
 _AGENT_KEYS = {"robot", "q0", "dq0"}
 _GRAPH_KEYS = {"edges", "adjacency", "laplacian"}
 _DESIRED_KEYS = {"x", "params"}
@@ -95,7 +93,7 @@ class Scenario:
     name: str
     description: str
     robot_names: tuple[str, ...]
-    arms: tuple[PlanarArm, ...]
+    arms: tuple[AbstractArm, ...]
     q0: np.ndarray
     dq0: np.ndarray
     graph: Digraph
@@ -320,39 +318,12 @@ def _design(data) -> DesignSpec:
                       printed=printed)
 
 
-def _robots(data) -> dict[str, PlanarArm]:
+def _robots(data) -> dict[str, AbstractArm]:
     table = data.get("robots")
     if not isinstance(table, Mapping) or not table:
         raise ScenarioError("robots: missing; give at least one [robots.NAME] table")
-    arms = {}
-    for rname, spec in table.items():
-        path = f"robots.{rname}"
-        if not isinstance(spec, Mapping):
-            raise ScenarioError(f"{path} = {spec!r}: expected a table")
-        _no_unknown(spec, path, _ROBOT_KEYS)
-        kind = spec.get("kind", "planar")
-        if kind != "planar":
-            raise ScenarioError(f"{path}.kind = {kind!r}: expected 'planar'")
-        for key in ("link_lengths", "link_masses", "com_distances"):
-            if key not in spec:
-                raise ScenarioError(f"{path}.{key}: missing; it is required")
-            _vector(spec[key], f"{path}.{key}")
-        if "inertias" in spec:
-            _vector(spec["inertias"], f"{path}.inertias")
-        task = spec.get("task", "position")
-        if task not in TASK_SPACES:
-            raise ScenarioError(f"{path}.task = {task!r}: expected one of {TASK_SPACES}")
-        gravity = _number(spec, "gravity", path, default=9.81, ge=0)
-        arms[rname] = PlanarArm.from_parameters(
-            link_lengths=spec["link_lengths"],
-            link_masses=spec["link_masses"],
-            com_distances=spec["com_distances"],
-            inertias=spec.get("inertias"),
-            gravity=gravity,
-            task=task,
-            field=path,
-        )
-    return arms
+    # Each kind validates its own table (armsync.robots.ROBOT_KINDS).
+    return {name: robot_from_table(spec, f"robots.{name}") for name, spec in table.items()}
 
 
 def _agents(data, robots):
@@ -377,10 +348,10 @@ def _agents(data, robots):
                 f"{path}.robot = {rname!r} has {arm.n_dof} links but agents[1] has "
                 f"{arms[0].n_dof}; all agents must have the same number of joints"
             )
-        if arms and arm.task != arms[0].task:
+        if arms and (arm.task_dim, arm.task_name) != (arms[0].task_dim, arms[0].task_name):
             raise ScenarioError(
-                f"{path}.robot = {rname!r} uses task {arm.task!r} but agents[1] uses "
-                f"{arms[0].task!r}; all agents must share the task space"
+                f"{path}.robot = {rname!r} uses task {arm.task_name!r} but agents[1] uses "
+                f"{arms[0].task_name!r}; all agents must share the task space"
             )
         if "q0" not in spec:
             raise ScenarioError(f"{path}.q0: missing; it is required")
@@ -425,7 +396,7 @@ def _desired(data, arm) -> Trajectory:
     if len(exprs) != arm.task_dim:
         raise ScenarioError(
             f"desired.x has {len(exprs)} expressions; the robots' task space "
-            f"({arm.task!r}) has {arm.task_dim} coordinates"
+            f"({arm.task_name!r}) has {arm.task_dim} coordinates"
         )
     params = d.get("params", {})
     if not isinstance(params, Mapping):
@@ -500,7 +471,8 @@ def _schedule(data, law: str) -> Schedule:
     spec = data["schedule"]
     if not isinstance(spec, Mapping):
         raise ScenarioError(f"schedule = {spec!r}: expected a table")
-    schedule = schedule_from_dict(spec, field="schedule")
+    # The kind (armsync.schedules.SCHEDULE_KINDS) validates its own table.
+    schedule = schedule_from_table(spec, "schedule")
     if law == "continuous" and not isinstance(schedule, AlwaysOn):
         raise ScenarioError(
             f"schedule.kind = {spec.get('kind')!r}: control.law = 'continuous' applies law (28) "
