@@ -109,7 +109,7 @@ def test_overwrite_is_atomic(tmp_path):
 
 
 def test_plots_module_does_not_import_jax():
-    # Checked on the source: the package __init__ imports jax on its own (armsync._jax).
+    # Checked on the source: the package __init__ imports jax on its own (armsync.config.import_defaults).
     import ast
     import inspect
 

@@ -5,6 +5,9 @@ end-effector trajectory, under the aperiodically intermittent pinning control of
 paper (law (9)) or its continuous form (law (28)).
 """
 
-from armsync import _jax  # noqa: F401  (float64 and the compilation cache, before anything)
+from armsync.config import import_defaults
+
+# float64 and equinox's error mode, before any other armsync module runs (armsync.config).
+import_defaults()
 
 __version__ = "0.1.0"

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 
+from armsync.config import ensure_configured
 from armsync.errors import ArmsyncError
 
 EXIT_OK, EXIT_RUN_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
@@ -24,6 +24,7 @@ EXIT_OK, EXIT_RUN_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    ensure_configured()  # the persistent compilation cache (armsync.config)
     try:
         return args.func(args)
     except ArmsyncError as exc:
@@ -185,9 +186,9 @@ def _cmd_show(args) -> int:
         simulation=dict(t0=t0, t1=t1, save_dt=s.save_dt, settle_time=s.settle_time),
     )
     if args.json:
-        from armsync.metrics import json_safe
+        from armsync.io import json_text
 
-        print(json.dumps(json_safe(info), indent=2, default=str))
+        sys.stdout.write(json_text(info))
         return EXIT_OK
     print(f"{s.name}: {s.description}\n  source: {s.source}")
     print(f"  horizon [{t0:g}, {t1:g}] s, saved every {s.save_dt:g} s, T0 = {s.settle_time:g} s")
@@ -232,7 +233,11 @@ def _weights(text: str) -> tuple[float, float]:
 
 
 def _cmd_design(args) -> int:
-    from armsync.report.design_report import design_scenario, format_design, write_design
+    from armsync.report.design_report import (
+        design_scenario,
+        format_design,
+        write_design,
+    )
     from armsync.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
