@@ -60,6 +60,9 @@ class Result:
             ``work`` (in work time) and ``inverse_in_use`` (the law used J_i^{-1} there,
             with the watch off). The first ``armsync.engine.guard.LOG_SIZE`` are listed.
         passage_counts: (N,) every such passage, per agent.
+        law_events: times [s] of the control law's own events (its non-terminal triggers;
+            the first ``armsync.engine.solve.EVENT_LOG_SIZE``; ``stats["num_law_events"]``
+            counts all). Empty for a law without a trigger.
     """
 
     t: np.ndarray
@@ -82,6 +85,7 @@ class Result:
     tracking_error: np.ndarray | None = None
     passages: list = dataclasses.field(default_factory=list)
     passage_counts: np.ndarray | None = None
+    law_events: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
         if self.x is None and self.tracking_error is None:

@@ -33,12 +33,15 @@ with an edge while the coupling is on. The singular watch of the engine follows 
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from armsync._fastmath import gram_rows, materialize, solve_rows, transpose_times_rows
+from armsync.control.base import LAW_KINDS, AbstractLaw, register_law
 from armsync.errors import SimulationError
 
 INVERSES = ("exact", "damped")
@@ -106,8 +109,10 @@ class EdgeCoupling(eqx.Module):
         return into - self.in_degree.reshape(-1, *trailing) * s
 
 
-class PinningControl(eqx.Module):
-    """Gains of law (9)/(28).
+@register_law
+class PinningControl(AbstractLaw):
+    """Gains of law (9)/(28): ``[control] law = "intermittent"`` (with a work/rest
+    schedule) or ``"continuous"`` (law (28), always working).
 
     Attributes:
         k: (N,) feedback gains k_i; only pinned agents use theirs.
@@ -126,6 +131,18 @@ class PinningControl(eqx.Module):
     damping: jnp.ndarray
     inverse: str = eqx.field(static=True, default="exact")
     sliding: str = eqx.field(static=True, default="error")
+
+    kind: ClassVar[str] = "intermittent"
+    VARIABLE: ClassVar[dict] = {"k": "agent", "lam": "shared", "c": "shared"}
+    # Keys of [control] beyond the family's common ones (armsync.scenario.schema.ControlSpec).
+    TABLE_KEYS: ClassVar[frozenset] = frozenset()
+
+    @classmethod
+    def from_spec(cls, spec, options, field: str = "control"):
+        """The law of a validated ``[control]`` table (``spec``, the common fields of the
+        pinning family) and its own extra keys (``options``, validated here)."""
+        return cls.build(k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
+                         inverse=spec.inverse, damping=spec.damping, sliding=spec.sliding)
 
     @classmethod
     def build(cls, *, k, pinned, lam, c, inverse="exact", damping=0.0,
@@ -149,7 +166,7 @@ class PinningControl(eqx.Module):
             sliding=sliding,
         )
 
-    def inverse_in_use(self, work, coupling: EdgeCoupling) -> jnp.ndarray:
+    def inverse_in_use(self, work, coupling: EdgeCoupling, state=None) -> jnp.ndarray:
         """(N,) bool: agents whose J_i^{-1} enters the right-hand side at work flag ``work``.
 
         s_i is computed for every agent, but it acts only through u_i = -k_i s_i (a pinned
@@ -174,7 +191,8 @@ class PinningControl(eqx.Module):
             return solve_rows(jac, v)
         return transpose_times_rows(jac, solve_rows(gram_rows(jac), v))
 
-    def torques(self, work, x, dx, dq, jac, xd, dxd, coupling: EdgeCoupling, unit=None):
+    def torques(self, work, x, dx, dq, jac, xd, dxd, coupling: EdgeCoupling, state=None,
+                unit=None):
         """Coupling and control torques of all agents at one instant, on rows.
 
         Args:
@@ -208,3 +226,7 @@ class PinningControl(eqx.Module):
         jt_e = transpose_times_rows(jac, e)
         u = [jnp.where(pinned, -self.k * s[j] - self.lam * jt_e[j], 0.0) for j in range(n)]
         return tau_coupling, u, s
+
+
+# Law (28) is law (9) working at all times: the same module under its own name.
+LAW_KINDS["continuous"] = PinningControl

@@ -23,12 +23,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync.control.pinning import EdgeCoupling, PinningControl
+from armsync.control.base import AbstractLaw
+from armsync.control.pinning import EdgeCoupling
 from armsync.engine.closed_loop import Network, Problem
 from armsync.engine.guard import refine_passages
 from armsync.engine.layout import flatten, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
-from armsync.engine.single import passage_records, save_times, singular_start
+from armsync.engine.single import (initial_law_state, passage_records, save_times,
+                                   singular_start)
 from armsync.engine.solve import compile_once, compiled_solver, save_window
 from armsync.engine.status import TIE, diagnosis_dict, status_of
 from armsync.errors import SimulationError
@@ -111,7 +113,7 @@ class BatchResult:
 
 def simulate_batch(
     network: Network,
-    control: PinningControl,
+    control: AbstractLaw,
     schedule: Schedule,
     desired,
     t_span: tuple[float, float],
@@ -164,7 +166,18 @@ def simulate_batch(
                                   f"uses its J^-1: |det J| = {manip:.3g} <= threshold "
                                   f"{solver.singular_threshold or 0:g}")
     ts = save_times(t0, t1, save_dt)
-    v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents)))))
+    stateful = control.state_size(n_agents, network.arms.task_dim) > 0
+    if stateful and mode == "stack":
+        raise SimulationError(f"mode 'stack' runs one law for the whole block-diagonal "
+                              f"network; {type(control).__name__} keeps a state of its own "
+                              "per run: use mode 'vmap'")
+    law_state = None
+    if stateful:
+        shared = Problem(network=network, control=control, desired=desired,
+                         starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]))
+        law_state = jnp.stack([initial_law_state(shared, t0, q0b[r]) for r in range(b)])
+    v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents))),
+                            law_state))
     laws = (kb, lamb, cb, pb, sb, eb)
     if mode == "vmap":
         out, compile_s, run_s = _solve_vmap(network, control, desired, solver, ts, v0, laws,
@@ -284,7 +297,7 @@ def _solve_vmap(network, control, desired, solver, ts, v0, laws, seg_ends, save)
                                key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    ts_saved, ys, v_end, stats, log, diag = jax.block_until_ready(compiled(*inputs))
+    ts_saved, ys, v_end, stats, log, diag, _ = jax.block_until_ready(compiled(*inputs))
     run_s = time.perf_counter() - start
     ys = _mask_unreached(np.asarray(ts_saved), jax.tree_util.tree_map(np.asarray, ys))
     log = jax.tree_util.tree_map(np.asarray, log)
@@ -324,7 +337,7 @@ def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, sa
     compiled, _ = compile_once(solve, *inputs, key=("single", solve))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    ts_saved, ys, v_end, stats, log, diag = jax.block_until_ready(compiled(*inputs))
+    ts_saved, ys, v_end, stats, log, diag, _ = jax.block_until_ready(compiled(*inputs))
     run_s = time.perf_counter() - start
     ts_b = np.broadcast_to(np.asarray(ts_saved), (b, np.asarray(ts_saved).shape[0]))
     if save == "trajectory":

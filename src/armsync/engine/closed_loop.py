@@ -15,8 +15,9 @@ import jax
 import jax.numpy as jnp
 
 from armsync._fastmath import det_rows, gram_rows, materialize, matvec_rows, solve_rows, unit_like
-from armsync.control.pinning import EdgeCoupling, PinningControl
-from armsync.engine.layout import joint_matrix, state_rows
+from armsync.control.base import AbstractLaw
+from armsync.control.pinning import EdgeCoupling
+from armsync.engine.layout import joint_matrix, law_state_of, state_rows
 from armsync.schedules import work_indicator
 
 
@@ -40,7 +41,7 @@ class Problem(eqx.Module):
     (as :meth:`armsync.schedules.Schedule.as_arrays`)."""
 
     network: Network
-    control: PinningControl
+    control: AbstractLaw
     desired: eqx.Module
     starts: jnp.ndarray
     ends: jnp.ndarray
@@ -99,9 +100,10 @@ def desired_derivatives(desired, t):
     return xd, dxd, ddxd
 
 
-def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None):
+def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state=None):
     """The closed loop on rows: ``q`` and ``dq`` are lists of n arrays of shape (N,), one per
-    joint. ``work`` defaults to the schedule's indicator at ``t`` (closed intervals).
+    joint. ``work`` defaults to the schedule's indicator at ``t`` (closed intervals);
+    ``law_state`` is the law's own state (none for the paper's law).
     Returns (ddq as a list of n arrays, the effort rate |u_i|^2, the signals)."""
     n = len(q)
     network = problem.network
@@ -115,15 +117,15 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None):
     if work is None:
         work = work_indicator(t, problem.starts, problem.ends)
     tau_c, u, s = problem.control.torques(work, x, dx, dq, jac, xd, dxd, network.coupling,
-                                          unit=unit)
+                                          state=law_state, unit=unit)
     ddq = solve_rows(mass, [tau_c[j] + u[j] - cdq[j] for j in range(n)])
     effort = sum(uj**2 for uj in u)
-    signals = dict(x=x, dx=dx, xd=xd, u=u, coupling=tau_c, s=s, ddq=ddq,
+    signals = dict(x=x, dx=dx, xd=xd, dxd=dxd, u=u, coupling=tau_c, s=s, ddq=ddq,
                    manip=jnp.abs(jacobian_measure(jac)), work=work)
     return ddq, effort, signals
 
 
-def closed_loop(t, y, problem: Problem, work=None):
+def closed_loop(t, y, problem: Problem, work=None, law_state=None):
     """Right-hand side of the closed loop, and the signals at (t, y).
 
     ``y`` is (q, dq, effort) with q and dq of shape (N, n). ``work`` overrides the schedule
@@ -133,7 +135,8 @@ def closed_loop(t, y, problem: Problem, work=None):
     q, dq, _ = y
     n = q.shape[-1]
     ddq, effort, sig = closed_loop_rows(t, [q[..., a] for a in range(n)],
-                                        [dq[..., a] for a in range(n)], problem, work=work)
+                                        [dq[..., a] for a in range(n)], problem, work=work,
+                                        law_state=law_state)
     signals = {k: joint_matrix(v) if isinstance(v, list) else v for k, v in sig.items()}
     return (dq, joint_matrix(ddq), effort), signals
 
@@ -146,8 +149,11 @@ def flat_field(t, v, segment: Segment):
     problem = segment.problem
     n, d = problem.network.n_agents, problem.network.n_dof
     q, dq, _ = state_rows(v, n, d)
+    law = problem.control
+    state = law_state_of(v, n, d)
     unit = unit_like(t)
-    ddq, effort, _ = closed_loop_rows(t, q, dq, problem, work=segment.work, unit=unit)
+    ddq, effort, sig = closed_loop_rows(t, q, dq, problem, work=segment.work, unit=unit,
+                                        law_state=state)
     # Written row by row into the output (in place) rather than concatenated: XLA fuses a
     # concatenation with the computation of its operands into one kernel that computes
     # element by element behind a branch on the output index, unvectorised.
@@ -155,7 +161,21 @@ def flat_field(t, v, segment: Segment):
     out = jnp.zeros(v.shape, v.dtype)
     for k, row in enumerate(rows):
         out = jax.lax.dynamic_update_slice_in_dim(out, row, k * n, axis=-1)
+    if state.shape[-1]:
+        rate = law.state_rate(t, sig["x"], sig["dx"], sig["xd"], sig["dxd"], state)
+        out = jax.lax.dynamic_update_slice_in_dim(out, rate, len(rows) * n, axis=-1)
     return out
+
+
+def law_signals(t, v, problem: Problem):
+    """(x rows, dx rows, x_d, x_d', the law's state) at (t, flat v): what a law's trigger
+    reads."""
+    n, d = problem.network.n_agents, problem.network.n_dof
+    q, dq, _ = state_rows(v, n, d)
+    x, jac = problem.network.arms.kinematics_rows(q)
+    dx = matvec_rows(jac, dq)
+    xd, dxd = desired_state(problem.desired, t)
+    return x, dx, xd, dxd, law_state_of(v, n, d)
 
 
 def metric_signals(t, v, problem: Problem):

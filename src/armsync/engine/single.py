@@ -11,11 +11,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync.control.pinning import PinningControl
-from armsync.engine.closed_loop import (Network, Problem, closed_loop, jacobian_measures,
-                                        metric_signals)
+from armsync.control.base import AbstractLaw
+from armsync.engine.closed_loop import (Network, Problem, closed_loop, desired_state,
+                                        jacobian_measures, metric_signals)
 from armsync.engine.guard import refine_passages
-from armsync.engine.layout import flatten, unflatten
+from armsync.engine.layout import flatten, law_state_of, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
 from armsync.engine.progress import progress_bar
 from armsync.engine.solve import compile_once, compiled_solver, save_window
@@ -41,7 +41,7 @@ def segment_ends(schedule: Schedule, t0: float, t1: float) -> np.ndarray:
     return np.append(np.asarray(schedule.switch_times(t0, t1), dtype=float), t1)
 
 
-def singular_start(network: Network, control: PinningControl, work0: float, q0,
+def singular_start(network: Network, control: AbstractLaw, work0: float, q0,
                    options: SolverOptions, inverse: str) -> list[tuple[int, float]]:
     """Agents (0-based, with |det J|) whose J^{-1} the law uses at t0 (work flag ``work0``)
     at a singular configuration: |det J| at or below the watch's threshold, or exactly 0
@@ -60,7 +60,7 @@ def first_work_flag(schedule: Schedule, t0: float, ends: np.ndarray) -> float:
 
 def simulate(
     network: Network,
-    control: PinningControl,
+    control: AbstractLaw,
     schedule: Schedule,
     desired,
     t_span: tuple[float, float],
@@ -125,7 +125,8 @@ def simulate(
     ts = save_times(t0, t1, save_dt)
     problem = Problem(network=network, control=control, desired=desired, starts=starts,
                       ends=ends)
-    v0 = flatten((jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents)))
+    v0 = flatten((jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents)),
+                 initial_law_state(problem, t0, q0))
     solve = compiled_solver(solver.setup(), save, save_window(ts, seg_ends), progress)
     inputs = (problem, v0, jnp.asarray(ts), jnp.asarray(seg_ends), solver.limits())
     start = time.perf_counter()
@@ -134,7 +135,7 @@ def simulate(
     start = time.perf_counter()
     with progress_bar(progress, desc=str((metadata or {}).get("scenario", "armsync run"))):
         out = jax.block_until_ready(compiled(*inputs))
-    ts_saved, ys_saved, v_end, stats, log, diag = out
+    ts_saved, ys_saved, v_end, stats, log, diag, event_times = out
     run_s = time.perf_counter() - start
 
     diag = diagnosis_dict(diag)
@@ -159,7 +160,9 @@ def simulate(
     start = time.perf_counter()
     if save == "trajectory":
         q, dq, effort = (np.asarray(a) for a in unflatten(jnp.asarray(y_out), n_agents, n_dof))
-        sig = jax.device_get(_compiled_signals()(problem, jnp.asarray(t_out), (q, dq, effort)))
+        states = law_state_of(jnp.asarray(y_out), n_agents, n_dof)
+        sig = jax.device_get(_compiled_signals()(problem, jnp.asarray(t_out), (q, dq, effort),
+                                                 states))
         manip = np.asarray(sig["manip"])
         work = np.asarray(sig["work"]).astype(bool)
         series = dict(q=q, dq=dq, x=np.asarray(sig["x"]), xd=np.asarray(sig["xd"]),
@@ -187,8 +190,28 @@ def simulate(
         metadata=dict(metadata or {}, save=save),
         passages=passage_records(log, refine_passages(log, network.arms), t_end),
         passage_counts=np.asarray(log.counts),
+        law_events=law_event_times(event_times, stats["num_law_events"], t_end),
         **series,
     )
+
+
+def initial_law_state(problem: Problem, t0: float, q0) -> jnp.ndarray | None:
+    """The law's state at t0 (:meth:`armsync.control.base.AbstractLaw.initial_state`), or
+    None for a law without one. ``q0``: (N, n)."""
+    network = problem.network
+    if not problem.control.state_size(network.n_agents, network.arms.task_dim):
+        return None
+    x0, _ = network.arms.kinematics_rows([jnp.asarray(q0)[:, a] for a in range(network.n_dof)])
+    xd0, dxd0 = desired_state(problem.desired, jnp.asarray(float(t0)))
+    return jnp.asarray(problem.control.initial_state(jnp.asarray(float(t0)), x0, xd0, dxd0),
+                       dtype=float)
+
+
+def law_event_times(event_times, count: int, t_end: float) -> np.ndarray:
+    """The logged times of the law's events up to ``t_end`` (the first
+    :data:`armsync.engine.solve.EVENT_LOG_SIZE`; ``count`` says how many there were)."""
+    times = np.asarray(event_times, dtype=float)
+    return times[np.isfinite(times) & (times <= t_end)][:count]
 
 
 def passage_records(log, times, t_end: float, run: int | None = None) -> list[dict]:
@@ -211,8 +234,9 @@ def passage_records(log, times, t_end: float, run: int | None = None) -> list[di
 
 @functools.lru_cache(maxsize=8)
 def _compiled_signals():
-    def signals(problem: Problem, ts, ys):
-        return jax.vmap(lambda t, y: closed_loop(t, y, problem)[1])(ts, ys)
+    def signals(problem: Problem, ts, ys, states):
+        return jax.vmap(lambda t, y, w: closed_loop(t, y, problem, law_state=w)[1])(
+            ts, ys, states)
 
     return jax.jit(signals)
 

@@ -27,8 +27,10 @@ from jax.api_util import shaped_abstractify
 from armsync._initial_step import initial_step
 from armsync.config import ensure_configured
 from armsync.engine.closed_loop import (Problem, Segment, desired_derivatives, flat_field,
+                                       law_signals,
                                         flat_measures, metric_signals)
 from armsync.engine.guard import PassageLog, StepGuard
+from armsync.engine.layout import law_state_of
 from armsync.engine.options import SOLVERS, Limits, Setup
 from armsync.engine.progress import meter
 from armsync.engine.watch import Margins, margins, stop_value
@@ -36,6 +38,8 @@ from armsync.schedules import work_indicator
 
 # Outcomes of the solve loop (``Outcome.code``).
 RUNNING, COMPLETED, STOPPED, BAD_FIELD, STALLED, BUDGET, FAILED = range(7)
+# Times of the law's events (its non-terminal triggers) kept per run; all are counted.
+EVENT_LOG_SIZE = 256
 
 
 class Diagnosis(eqx.Module):
@@ -71,6 +75,8 @@ class _Carry(eqx.Module):
     ys: object
     log: PassageLog
     diagnosis: Diagnosis
+    events: jnp.ndarray          # the law's events so far
+    event_times: jnp.ndarray     # (EVENT_LOG_SIZE,) the first ones, inf beyond
 
 
 def _nan_is_inf(norm):
@@ -132,8 +138,22 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
     # Bisection, not Newton: when several agents cross at once the minimum has kinks that
     # make Newton cycle. It stops when both the bracket and |margin| are below 1e-10, so
     # the stop time is exact to far better than the 1e-3 s comparisons need.
-    event = diffrax.Event(event_value, root_finder=optx.Bisection(rtol=1e-10, atol=1e-10),
-                          direction=False)
+    root_finder = optx.Bisection(rtol=1e-10, atol=1e-10)
+    stop_event = diffrax.Event(event_value, root_finder=root_finder, direction=False)
+
+    def law_trigger(t, y, args, **kwargs):
+        problem = args.problem
+        return problem.control.trigger(t, *law_signals(t, y, problem))
+
+    # A law with a trigger joins the stops as one more margin, -trigger (its up-crossing is
+    # a down-crossing here): the solve ends at whichever crosses first, and the loop tells
+    # them apart at the end point. One scalar condition, because optimistix's bisection
+    # locates one root; diffrax would hand it a tuple for a tuple of conditions.
+    def stop_or_trigger(t, y, args, **kwargs):
+        return jnp.minimum(event_value(t, y, args), -law_trigger(t, y, args))
+
+    triggered_event = diffrax.Event(stop_or_trigger, root_finder=root_finder,
+                                    direction=False)
     term = diffrax.ODETerm(flat_field)
     order = solver.error_order(term)
 
@@ -144,7 +164,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
         t_next = segment_ends[k]
         work = work_indicator(0.5 * (t + t_next), problem.starts, problem.ends)
         work = jnp.asarray(work, v.dtype)
-        in_use = problem.control.inverse_in_use(work, problem.network.coupling)
+        state = law_state_of(v, problem.network.n_agents, problem.network.n_dof)
+        in_use = problem.control.inverse_in_use(work, problem.network.coupling, state)
         det = flat_measures(problem, v)
         segment = Segment(problem=problem, work=work, in_use=in_use,
                           watched=in_use & watch, sign=jnp.where(det < 0, -1.0, 1.0),
@@ -166,6 +187,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             work=segment.work)
 
     def solve(problem: Problem, v0, ts, segment_ends, limits: Limits):
+        triggered = type(problem.control).TRIGGERED
+        event = triggered_event if triggered else stop_event
         n_segments = segment_ends.shape[0]
         n_saved = ts.shape[0]
         network = problem.network
@@ -191,7 +214,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                         pending=_code(RUNNING),
                         ts=jnp.full((n_saved + window,), jnp.inf, ts.dtype), ys=ys0,
                         log=PassageLog.empty(network.n_agents, network.n_dof),
-                        diagnosis=diag0)
+                        diagnosis=diag0, events=int0,
+                        event_times=jnp.full((EVENT_LOG_SIZE,), jnp.inf, ts.dtype))
 
         def body(c: _Carry) -> _Carry:
             t_next = segment_ends[c.k]
@@ -254,7 +278,20 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
 
             result = sol.result
             last = c.k == n_segments - 1
+            if triggered:
+                law_fired = -law_trigger(t_fin, v_fin, segment) <= event_value(t_fin, v_fin,
+                                                                               segment)
+                restart = (result == diffrax.RESULTS.event_occurred) & law_fired
+                state = law_state_of(v_fin, network.n_agents, network.n_dof)
+                x, dx, xd, dxd, _ = law_signals(t_fin, v_fin, problem)
+                renewed = problem.control.on_trigger(t_fin, x, dx, xd, dxd, state)
+                offset = v_fin.shape[-1] - state.shape[-1]
+                v_fin = jnp.where(restart, jax.lax.dynamic_update_slice_in_dim(
+                    v_fin, renewed.astype(v_fin.dtype), offset, axis=-1), v_fin)
+            else:
+                restart = jnp.zeros((), bool)
             solved = _code(jnp.where(
+                restart, RUNNING, jnp.where(
                 result == diffrax.RESULTS.event_occurred, STOPPED,
                 jnp.where(result == diffrax.RESULTS.successful,
                           jnp.where(last, COMPLETED, RUNNING),
@@ -262,7 +299,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                                     jnp.where(t_fin >= t_next,
                                               jnp.where(last, COMPLETED, RUNNING), BUDGET),
                                     jnp.where(result == diffrax.RESULTS.dt_min_reached,
-                                              STALLED, FAILED)))))
+                                              STALLED, FAILED))))))
             # A stop found at this segment's start is final now (its state was evaluated
             # here); one found by the solve is final after the next pass evaluates it.
             decided_here = now != RUNNING
@@ -271,7 +308,10 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             diag = jax.tree_util.tree_map(
                 lambda a, b: jnp.where(decided_here, a, b),
                 diagnose(segment, c.t, c.v, f0, det, desired, margin, c.dt, now), c.diagnosis)
-            advance = (~decided_here) & (solved == RUNNING)
+            advance = (~decided_here) & (solved == RUNNING) & ~restart
+            restarted = (~decided_here) & restart
+            event_times = jnp.where(restarted, c.event_times.at[c.events].set(t_fin, mode="drop"),
+                                    c.event_times)
             return _Carry(
                 k=jnp.where(advance, c.k + 1, c.k), t=jnp.where(decided_here, c.t, t_fin),
                 v=jnp.where(decided_here, c.v, v_fin),
@@ -280,13 +320,15 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                 accepted=c.accepted + _count(sol.stats["num_accepted_steps"]),
                 rejected=c.rejected + _count(sol.stats["num_rejected_steps"]),
                 segments=c.segments + jnp.where(decided_here, 0, 1), outcome=outcome,
-                pending=pending, ts=ts_buf, ys=ys_buf, log=guard.log, diagnosis=diag)
+                pending=pending, ts=ts_buf, ys=ys_buf, log=guard.log, diagnosis=diag,
+                events=c.events + restarted.astype(jnp.int32), event_times=event_times)
 
         final = jax.lax.while_loop(lambda c: c.outcome == RUNNING, body, carry0)
         stats = dict(num_steps=final.steps, num_accepted_steps=final.accepted,
-                     num_rejected_steps=final.rejected, num_segments=final.segments)
+                     num_rejected_steps=final.rejected, num_segments=final.segments,
+                     num_law_events=final.events)
         return (final.ts[:n_saved], jax.tree_util.tree_map(lambda a: a[:n_saved], final.ys),
-                final.v, stats, final.log, final.diagnosis)
+                final.v, stats, final.log, final.diagnosis, final.event_times)
 
     return jax.jit(solve)
 

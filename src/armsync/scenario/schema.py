@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling, PinningControl
+from armsync.control import LAW_KINDS, AbstractLaw
+from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling
 from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
@@ -26,7 +27,6 @@ from armsync.engine import (ERROR_NORMS, SAVE_MODES, SOLVERS, Network, SolverOpt
                             singular_start)
 from armsync.engine.single import first_work_flag, segment_ends
 
-LAWS = ("intermittent", "continuous")
 BUILTIN_PACKAGE = "armsync.scenario.builtin"
 
 _TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "schedule",
@@ -66,6 +66,8 @@ class ControlSpec:
     inverse: str
     damping: float
     sliding: str = "error"
+    # The law's own keys of [control] (its TABLE_KEYS), validated by the law.
+    options: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -406,11 +408,14 @@ def _desired(data, arm) -> Trajectory:
 
 
 def _control(data, graph: Digraph) -> ControlSpec:
-    c = _table(data, "control", "control", _CONTROL_KEYS)
+    table = data.get("control")
+    law = table.get("law", "intermittent") if isinstance(table, Mapping) else "intermittent"
+    if law not in LAW_KINDS:
+        raise ScenarioError(f"control.law = {law!r}: expected one of "
+                            f"{', '.join(sorted(LAW_KINDS))}")
+    own_keys = LAW_KINDS[law].TABLE_KEYS
+    c = _table(data, "control", "control", _CONTROL_KEYS | own_keys)
     n = graph.n_agents
-    law = c.get("law", "intermittent")
-    if law not in LAWS:
-        raise ScenarioError(f"control.law = {law!r}: expected one of {', '.join(LAWS)}")
     lam = _number(c, "lambda", "control", gt=0)
     coupling = _number(c, "c", "control", ge=0)
     if ("pinned" in c) == ("pin_count" in c):
@@ -460,7 +465,10 @@ def _control(data, graph: Digraph) -> ControlSpec:
     if sliding not in SLIDING_FORMS:
         raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
                             f"{', '.join(SLIDING_FORMS)}")
-    return ControlSpec(law, lam, coupling, k * mask, mask, inverse, damping, sliding)
+    options = {key: c[key] for key in own_keys if key in c}
+    spec = ControlSpec(law, lam, coupling, k * mask, mask, inverse, damping, sliding, options)
+    _law(spec)  # the law checks its own keys now, before anything is compiled
+    return spec
 
 
 def _schedule(data, law: str) -> Schedule:
@@ -524,7 +532,7 @@ def build_network(scenario: Scenario) -> Network:
     return _network(scenario.arms, scenario.graph)
 
 
-def build_control(scenario: Scenario) -> PinningControl:
+def build_control(scenario: Scenario) -> AbstractLaw:
     """The engine's law of a scenario."""
     return _law(scenario.control)
 
@@ -533,10 +541,11 @@ def _network(arms, graph: Digraph) -> Network:
     return Network(arms=stack_arms(arms), coupling=EdgeCoupling.from_digraph(graph))
 
 
-def _law(spec: ControlSpec) -> PinningControl:
-    return PinningControl.build(k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
-                                inverse=spec.inverse, damping=spec.damping,
-                                sliding=spec.sliding)
+def _law(spec: ControlSpec) -> AbstractLaw:
+    try:  # the law validates its own keys; its messages name the field
+        return LAW_KINDS[spec.law].from_spec(spec, spec.options, "control")
+    except ArmsyncError as exc:
+        raise ScenarioError(str(exc)) from exc
 
 
 def _check_initial_jacobians(arms, graph, control: ControlSpec, schedule, q0,
