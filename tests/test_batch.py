@@ -11,7 +11,8 @@ import pytest
 from armsync.engine import Variation, clear_compiled, jacobian_measures, simulate_batch
 from armsync.errors import ScenarioError, SimulationError
 from armsync.scenario import build_control, build_network, load_scenario, run_scenario
-from armsync.sweep import parse_vary, plan_sweep, run_sweep
+from armsync.metrics import compute_metrics
+from armsync.sweep import chunk_metrics, parse_vary, plan_sweep, run_sweep
 
 # A member of a batch takes its own adaptive steps, like a single run; the same
 # floating-point operations in a different (batched) order agree to round-off, which the
@@ -22,6 +23,11 @@ BATCH_VS_SINGLE_ATOL = 1e-9
 # pairs apart). The members' own counts (about 420, 290, 170 here) differ by far more, so
 # this still shows that each member takes its own steps.
 STEP_COUNT_SLACK = 2
+# Metrics of a sweep row against those of the same run alone: one computation
+# (armsync.metrics.run_summary) on states that agree to BATCH_VS_SINGLE_ATOL; errors and
+# |det J| move by no more than the states (Lipschitz constants ~1 here), the effort
+# (~1e3 N^2 m^2 s) by a relative 1e-9 of itself.
+METRICS_ATOL, EFFORT_RTOL = 1e-8, 1e-7
 
 
 def short(name, t1=0.3, inverse=None):
@@ -42,7 +48,10 @@ def test_members_equal_single_runs():
     rng = np.random.default_rng(1)
     q0 = sc.q0[None] + rng.normal(scale=0.03, size=(3, 6, 2))
     k = np.where(sc.control.pinned, 1.0, 0.0) * np.array([335.0, 200.0, 100.0])[:, None]
-    res = batch(sc, Variation(q0=q0, k=k, lam=np.array([37.0, 30.0, 25.0])))
+    variation = Variation(q0=q0, k=k, lam=np.array([37.0, 30.0, 25.0]))
+    res = batch(sc, variation)
+    rows = chunk_metrics(sc, res, dataclasses.replace(
+        variation, desired_params=np.tile(np.asarray(sc.desired.params), (3, 1))))
     for r in range(3):
         raw = dict(sc.raw)
         single = dataclasses.replace(
@@ -52,6 +61,13 @@ def test_members_equal_single_runs():
         np.testing.assert_allclose(res.q[r], ref.q, atol=BATCH_VS_SINGLE_ATOL)
         assert res.status[r].code == ref.status.code == "ok"
         assert abs(res.num_steps[r] - ref.stats["num_steps"]) <= STEP_COUNT_SLACK
+        alone = compute_metrics(ref, settle_time=sc.settle_time)["overall"]
+        for key in ("max_error_after_t0", "rms_error_after_t0", "final_error",
+                    "min_manipulability"):
+            assert rows[key][r] == pytest.approx(alone[key], rel=0, abs=METRICS_ATOL), key
+        assert rows["control_effort"][r] == pytest.approx(alone["control_effort"],
+                                                          rel=EFFORT_RTOL)
+        assert rows["worst_agent_after_t0"][r] == alone["worst_agent_after_t0"]
         del raw
 
 

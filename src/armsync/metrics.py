@@ -16,6 +16,60 @@ def _max_or_none(values: np.ndarray):
     return float(np.max(values)) if values.size else None
 
 
+def run_summary(t, error, manipulability, effort_end, settle_time: float,
+                reached=None) -> dict[str, np.ndarray]:
+    """The overall metrics of B runs at once, the one computation behind single runs
+    (:func:`compute_metrics`) and sweeps (:func:`armsync.sweep.chunk_metrics`).
+
+    Args:
+        t: (T,) saved instants [s]; error, manipulability: (B, T, N) ||x_i - x_d|| [m] and
+            |det J_i|; effort_end: (B, N) E_i where each run ended.
+        settle_time: T0 [s]; "after T0" means saved instants t >= T0.
+        reached: (B, T) the instants each run reached (default: all). Values at reached
+            instants are taken as they are: a non-finite error (a diverged agent) makes the
+            run's maxima non-finite rather than being skipped.
+    Returns:
+        (B,) arrays: max_error_after_t0 and its worst_agent_after_t0 (1-based; NaN/-1 when
+        no reached instant is after T0), rms_error_after_t0, rms_error, final_error (the last
+        reached instant, worst agent), control_effort (sum over agents),
+        min_manipulability and its agent.
+    """
+    error = np.asarray(error, dtype=float)
+    manipulability = np.asarray(manipulability, dtype=float)
+    t = np.asarray(t, dtype=float)
+    b, n_t, _ = error.shape
+    reached = np.ones((b, n_t), bool) if reached is None else np.asarray(reached, bool)
+    after = reached & (t >= settle_time)[None, :]
+    has_after = after.any(axis=1)
+    runs = np.arange(b)
+    # -inf where not counted, so the maxima skip those instants but keep a NaN that was
+    # counted (np.max propagates NaN; np.nanmax would hide a diverged agent).
+    err_after = np.where(after[..., None], error, -np.inf)
+    per_agent_after = err_after.max(axis=1)                       # (B, N)
+    worst = np.where(np.isnan(per_agent_after).any(axis=1),
+                     np.argmax(np.isnan(per_agent_after), axis=1),
+                     np.argmax(per_agent_after, axis=1)) + 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        count_after = after.sum(axis=1) * error.shape[2]
+        rms_after = np.sqrt(np.where(after[..., None], error**2, 0.0).sum(axis=(1, 2))
+                            / np.maximum(count_after, 1))
+        count = reached.sum(axis=1) * error.shape[2]
+        rms = np.sqrt(np.where(reached[..., None], error**2, 0.0).sum(axis=(1, 2))
+                      / np.maximum(count, 1))
+    last = np.maximum(reached.sum(axis=1) - 1, 0)
+    manip = np.where(reached[..., None], manipulability, np.inf).min(axis=1)  # (B, N)
+    return dict(
+        max_error_after_t0=np.where(has_after, per_agent_after.max(axis=1), np.nan),
+        worst_agent_after_t0=np.where(has_after, worst, -1),
+        rms_error_after_t0=np.where(has_after, rms_after, np.nan),
+        rms_error=rms,
+        final_error=error[runs, last].max(axis=1),
+        control_effort=np.asarray(effort_end, dtype=float).sum(axis=1),
+        min_manipulability=manip.min(axis=1),
+        min_manipulability_agent=np.argmin(manip, axis=1) + 1,
+    )
+
+
 def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict:
     """Per-agent and overall metrics as a plain dict (Python numbers; a diverged run may
     leave NaN or inf in it: :func:`armsync.io.write_json` writes those as null).
@@ -66,16 +120,20 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         # np.max, not max(): a NaN (a diverged agent) must win whatever the agent order.
         return float(np.max(vals)) if vals else None
 
+    summary = {k: v[0].item() for k, v in run_summary(
+        result.t, err[None], result.manipulability[None], effort[None], settle_time).items()}
+    after_t0 = summary["max_error_after_t0"] if after.any() else None
     overall = dict(
-        max_error_after_t0=worst("max_error_after_t0"),
+        max_error_after_t0=after_t0,
+        worst_agent_after_t0=summary["worst_agent_after_t0"] if after.any() else None,
         max_error_after_t0_work=worst("max_error_after_t0_work"),
         max_error_after_t0_rest=worst("max_error_after_t0_rest"),
-        final_error=worst("final_error"),
-        rms_error=float(np.sqrt(np.mean(err**2))),
-        rms_error_after_t0=(float(np.sqrt(np.mean(err[after] ** 2))) if after.any() else None),
-        control_effort=float(np.sum(effort)),
-        min_manipulability=float(np.min(result.manipulability)),
-        min_manipulability_agent=int(np.argmin(np.min(result.manipulability, axis=0))) + 1,
+        final_error=summary["final_error"],
+        rms_error=summary["rms_error"],
+        rms_error_after_t0=summary["rms_error_after_t0"] if after.any() else None,
+        control_effort=summary["control_effort"],
+        min_manipulability=summary["min_manipulability"],
+        min_manipulability_agent=summary["min_manipulability_agent"],
         passages=int(np.sum(counts)),
     )
     return dict(

@@ -28,6 +28,7 @@ import numpy as np
 from armsync.engine import Variation, jacobian_measures, simulate_batch
 from armsync.errors import ScenarioError
 from armsync.io import atomic_write, write_json
+from armsync.metrics import run_summary
 from armsync.scenario import build_control, build_network, scenario_from_dict
 from armsync.scenario.schema import Scenario
 from armsync.schedules import RandomAperiodic
@@ -183,39 +184,31 @@ def _agent(i, n, field):
 
 # --- metrics of a chunk --------------------------------------------------------------------
 def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, np.ndarray]:
-    """One value per run: errors after T0, final error, effort, min |det J|, status.
+    """One value per run: errors after T0, final error, effort, min |det J|, status, by the
+    same computation as a single run's overall metrics (:func:`armsync.metrics.run_summary`).
 
     From a batch saved with ``save="metrics"`` (what sweeps use) or, recomputing the errors
-    from the joint angles, with ``save="trajectory"``."""
+    from the joint angles, with ``save="trajectory"``. A run counts the saved instants up to
+    where it stopped."""
     if batch.error is not None:
         err, det = np.asarray(batch.error), np.asarray(batch.manipulability)
-        reached = np.isfinite(err).all(axis=2)  # (B, T)
     else:
         err, det = _errors_from_states(scenario, batch, variation)
-        reached = np.isfinite(batch.q).all(axis=(2, 3))
-    err = np.where(reached[..., None], err, np.nan)
-    det = np.where(reached[..., None], det, np.nan)
-    after = (batch.t >= scenario.settle_time)[None, :] & reached
-    with np.errstate(all="ignore"), _quiet_nan():
-        max_after = np.nanmax(np.where(after[..., None], err, np.nan), axis=(1, 2))
-        worst = np.nanargmax(np.nan_to_num(np.where(after[..., None], err, -1.0), nan=-1.0)
-                             .max(axis=1), axis=1) + 1
-        rms_after = np.sqrt(np.nanmean(np.where(after[..., None], err**2, np.nan),
-                                       axis=(1, 2)))
-        last = reached.sum(axis=1) - 1
-        final = err[np.arange(err.shape[0]), last].max(axis=1)
-        effort = batch.effort[np.arange(err.shape[0]), last].sum(axis=1)
-        min_det = np.nanmin(det, axis=(1, 2))
-    has_after = after.any(axis=1)
+    t = np.asarray(batch.t, dtype=float)
+    reached = t[None, :] <= np.asarray(batch.t_end, dtype=float)[:, None]
+    last = np.maximum(reached.sum(axis=1) - 1, 0)
+    effort_end = np.asarray(batch.effort)[np.arange(err.shape[0]), last]
+    summary = run_summary(t, err, det, effort_end, scenario.settle_time, reached)
     return dict(
         status=np.array([s.code for s in batch.status]),
         status_message=np.array([s.message for s in batch.status]),
         stop_agent=np.array([-1 if s.agent is None else s.agent for s in batch.status]),
         t_end=batch.t_end, num_steps=batch.num_steps,
-        max_error_after_t0=np.where(has_after, max_after, np.nan),
-        worst_agent_after_t0=np.where(has_after, worst, -1),
-        rms_error_after_t0=np.where(has_after, rms_after, np.nan),
-        final_error=final, control_effort=effort, min_manipulability=min_det,
+        max_error_after_t0=summary["max_error_after_t0"],
+        worst_agent_after_t0=summary["worst_agent_after_t0"],
+        rms_error_after_t0=summary["rms_error_after_t0"],
+        final_error=summary["final_error"], control_effort=summary["control_effort"],
+        min_manipulability=summary["min_manipulability"],
         passages=np.asarray(batch.passage_counts).sum(axis=1),
     )
 
@@ -235,17 +228,6 @@ def _errors_from_states(scenario: Scenario, batch, variation: Variation):
     err, det = jax.jit(jax.vmap(per_run))(jnp.nan_to_num(jnp.asarray(batch.q)),
                                           jnp.asarray(variation.desired_params))
     return np.asarray(err), np.asarray(det)
-
-
-class _quiet_nan:
-    def __enter__(self):
-        import warnings
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
 
 
 # --- the sweep -------------------------------------------------------------------------------
