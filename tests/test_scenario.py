@@ -344,13 +344,13 @@ def test_docs_toml_blocks_are_valid_toml():
 
 def test_docs_mention_every_schema_field():
     from armsync.robots import PlanarArm
-    from armsync.scenario import schema
+    from armsync.scenario import sections
 
     text = DOCS.read_text()
-    keys = (schema._TOP_KEYS | PlanarArm.TABLE_KEYS | {"kind"} | schema._AGENT_KEYS | schema._GRAPH_KEYS
-            | schema._DESIRED_KEYS | schema._CONTROL_KEYS | schema._SOLVER_KEYS
-            | schema._SIMULATION_KEYS | schema._OUTPUT_KEYS | schema._DESIGN_KEYS
-            | schema._PRINTED_BOUNDS_KEYS | set(schema.PRINTED_FIGURES)
+    keys = (sections.TOP_KEYS | PlanarArm.TABLE_KEYS | {"kind"} | sections.AGENT_KEYS | sections.GRAPH_KEYS
+            | sections.DESIRED_KEYS | sections.CONTROL_KEYS | sections.SOLVER_KEYS
+            | sections.SIMULATION_KEYS | sections.OUTPUT_KEYS | sections.DESIGN_KEYS
+            | sections.PRINTED_BOUNDS_KEYS | set(sections.PRINTED_FIGURES)
             | {"period", "work", "offset", "work_min", "work_max", "rest_min", "rest_max",
                "seed"})
     missing = sorted(k for k in keys if f"`{k}`" not in text)

@@ -1,0 +1,333 @@
+"""The sections of a scenario file: one parser per TOML table, each error naming its TOML path.
+
+:mod:`armsync.scenario.schema` assembles these into a :class:`~armsync.scenario.schema.Scenario`;
+the key sets here are the fields each table accepts (documented in docs/scenarios.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from armsync.control import LAW_KINDS
+from armsync.control.pinning import INVERSES, SLIDING_FORMS
+from armsync.desired import Trajectory
+from armsync.errors import ArmsyncError, ScenarioError
+from armsync.graph import Digraph
+from armsync.robots import AbstractArm, robot_from_table
+from armsync.validate import no_unknown, real
+from armsync.schedules import AlwaysOn, Schedule, schedule_from_table
+from armsync.engine import ERROR_NORMS, SOLVERS, SolverOptions
+
+__all__ = [
+    "AGENT_KEYS", "CONTROL_KEYS", "DEFAULT_DAMPING", "DEFAULT_EPS", "DESIGN_KEYS",
+    "DESIRED_KEYS", "GRAPH_KEYS", "OUTPUT_KEYS", "PRINTED_BOUNDS_KEYS", "PRINTED_FIGURES",
+    "SIMULATION_KEYS", "SOLVER_KEYS", "TOP_KEYS", "control_fields", "default_threshold",
+    "design_fields", "parse_agents", "parse_desired", "parse_graph", "parse_robots",
+    "parse_schedule", "parse_solver", "read_matrix", "read_number", "read_table", "read_vector",
+]
+
+TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "schedule",
+            "control", "solver", "simulation", "output", "design"}
+AGENT_KEYS = {"robot", "q0", "dq0"}
+GRAPH_KEYS = {"edges", "adjacency", "laplacian"}
+DESIRED_KEYS = {"x", "params"}
+CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "damping",
+                "sliding"}
+SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshold",
+               "speed_limit", "desired_limit", "dt_min", "error_norm"}
+SIMULATION_KEYS = {"t0", "t1"}
+OUTPUT_KEYS = {"save_dt", "settle_time", "csv", "save"}
+DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
+PRINTED_BOUNDS_KEYS = {"Mbar", "Mlow", "Jbar", "delta"}
+PRINTED_FIGURES = {
+    "xi2_min": "xi2 >= max((4 eps + Jbar^2)/(4 Mlow), 2 lambda)",
+    "xi1_low": "xi1 > xi2 (omega2 - omega1) / omega1",
+    "lambda_min": "lambda >= xi1 / 2 (A2)",
+    "a1_lhs": "lambda_min(c L^S + K - eps/2 I) (A1, left side)",
+    "a1_rhs": "Mbar xi1 / 2 (A1, right side)",
+}
+DEFAULT_EPS = 10.0  # the paper's Section 5 value; see docs/scenarios.md (design.eps)
+
+DEFAULT_DAMPING = 0.05  # m; see docs/scenarios.md (control.damping)
+
+
+# --- validation helpers ------------------------------------------------------------------
+def read_table(data: Mapping, key: str, path: str, allowed: set[str], *,
+               required=True) -> dict:
+    if key not in data:
+        if required:
+            raise ScenarioError(f"{path}: missing; it is required")
+        return {}
+    value = data[key]
+    if not isinstance(value, Mapping):
+        raise ScenarioError(f"{path} = {value!r}: expected a table")
+    _no_unknown(value, path, allowed)
+    return dict(value)
+
+
+def _no_unknown(table: Mapping, path: str, allowed: set[str]):
+    no_unknown(table, path, allowed, error=ScenarioError)
+
+
+def read_number(table: Mapping, key: str, path: str, *, default=None, gt=None, ge=None):
+    field = f"{path}.{key}" if path else key
+    if key not in table:
+        if default is None:
+            raise ScenarioError(f"{field}: missing; it is required")
+        return float(default)
+    return real(table[key], field, error=ScenarioError, gt=gt, ge=ge)
+
+
+def read_vector(value, field: str, n: int | None = None) -> np.ndarray:
+    if not isinstance(value, list) or any(
+        isinstance(v, bool) or not isinstance(v, (int, float)) for v in value
+    ):
+        raise ScenarioError(f"{field} = {value!r}: expected a list of numbers")
+    arr = np.asarray(value, dtype=float)
+    if n is not None and arr.size != n:
+        raise ScenarioError(f"{field} has {arr.size} entries; expected {n}")
+    if not np.all(np.isfinite(arr)):
+        raise ScenarioError(f"{field} = {value!r}: entries must be finite")
+    return arr
+
+
+def read_matrix(value, field: str, n: int) -> np.ndarray:
+    if not isinstance(value, list) or len(value) != n:
+        raise ScenarioError(f"{field}: expected {n} rows (one per agent)")
+    return np.stack([read_vector(row, f"{field}[{r + 1}]", n) for r, row in enumerate(value)])
+
+
+# --- the sections ------------------------------------------------------------------------
+def design_fields(data) -> dict:
+    """The [design] table, validated: the keyword arguments of ``schema.DesignSpec``."""
+    table = read_table(data, "design", "design", DESIGN_KEYS, required=False)
+    eps = read_number(table, "eps", "design", default=DEFAULT_EPS, gt=0)
+    xi1 = read_number(table, "xi1", "design", gt=0) if "xi1" in table else None
+    xi2 = read_number(table, "xi2", "design", gt=0) if "xi2" in table else None
+    rho = read_number(table, "rho", "design", default=1.0, gt=0)
+    printed_bounds = None
+    if "printed_bounds" in table:
+        pb = read_table(table, "printed_bounds", "design.printed_bounds", PRINTED_BOUNDS_KEYS)
+        printed_bounds = {key: read_number(pb, key, "design.printed_bounds", gt=0)
+                          for key in ("Mbar", "Mlow", "Jbar")}
+        if "delta" in pb:
+            printed_bounds["delta"] = read_number(pb, "delta", "design.printed_bounds", gt=0)
+    printed = {}
+    if "printed" in table:
+        pt = read_table(table, "printed", "design.printed", set(PRINTED_FIGURES))
+        printed = {key: read_number(pt, key, "design.printed") for key in pt}
+    return dict(eps=eps, xi1=xi1, xi2=xi2, rho=rho, printed_bounds=printed_bounds,
+                printed=printed)
+
+
+def parse_robots(data) -> dict[str, AbstractArm]:
+    table = data.get("robots")
+    if not isinstance(table, Mapping) or not table:
+        raise ScenarioError("robots: missing; give at least one [robots.NAME] table")
+    # Each kind validates its own table (armsync.robots.ROBOT_KINDS).
+    return {name: robot_from_table(spec, f"robots.{name}") for name, spec in table.items()}
+
+
+def parse_agents(data, robots):
+    agents = data.get("agents")
+    if not isinstance(agents, list) or not agents:
+        raise ScenarioError("agents: missing; give one [[agents]] table per arm")
+    names, arms, q0, dq0 = [], [], [], []
+    for i, spec in enumerate(agents):
+        path = f"agents[{i + 1}]"
+        if not isinstance(spec, Mapping):
+            raise ScenarioError(f"{path} = {spec!r}: expected a table")
+        _no_unknown(spec, path, AGENT_KEYS)
+        rname = spec.get("robot")
+        if rname not in robots:
+            raise ScenarioError(
+                f"{path}.robot = {rname!r}: not a robot of this scenario; defined: "
+                f"{', '.join(robots)}"
+            )
+        arm = robots[rname]
+        if arms and arm.n_dof != arms[0].n_dof:
+            raise ScenarioError(
+                f"{path}.robot = {rname!r} has {arm.n_dof} links but agents[1] has "
+                f"{arms[0].n_dof}; all agents must have the same number of joints"
+            )
+        if arms and (arm.task_dim, arm.task_name) != (arms[0].task_dim, arms[0].task_name):
+            raise ScenarioError(
+                f"{path}.robot = {rname!r} uses task {arm.task_name!r} but agents[1] uses "
+                f"{arms[0].task_name!r}; all agents must share the task space"
+            )
+        if "q0" not in spec:
+            raise ScenarioError(f"{path}.q0: missing; it is required")
+        q0.append(read_vector(spec["q0"], f"{path}.q0", arm.n_dof))
+        dq0.append(read_vector(spec.get("dq0", [0.0] * arm.n_dof), f"{path}.dq0", arm.n_dof))
+        names.append(rname)
+        arms.append(arm)
+    return tuple(names), arms, np.stack(q0), np.stack(dq0)
+
+
+def parse_graph(data, n_agents) -> Digraph:
+    g = read_table(data, "graph", "graph", GRAPH_KEYS)
+    given = [k for k in ("edges", "adjacency", "laplacian") if k in g]
+    if len(given) != 1:
+        raise ScenarioError(
+            "graph: give exactly one of edges, adjacency or laplacian"
+            + (f" (found {', '.join(given)})" if given else "")
+        )
+    key = given[0]
+    if key == "edges":
+        edges = g["edges"]
+        if not isinstance(edges, list):
+            raise ScenarioError(f"graph.edges = {edges!r}: expected a list of tables")
+        for e, edge in enumerate(edges):
+            if isinstance(edge, Mapping):
+                _no_unknown(edge, f"graph.edges[{e + 1}]", {"from", "to", "weight"})
+        return Digraph.from_edges(edges, n_agents, field="graph.edges")
+    matrix = read_matrix(g[key], f"graph.{key}", n_agents)
+    try:  # the graph layer's messages start with the field given here
+        if key == "adjacency":
+            return Digraph.from_adjacency(matrix, field="graph.adjacency")
+        return Digraph.from_laplacian(matrix, field="graph.laplacian")
+    except ArmsyncError as exc:
+        raise ScenarioError(str(exc)) from exc
+
+
+def parse_desired(data, arm) -> Trajectory:
+    d = read_table(data, "desired", "desired", DESIRED_KEYS)
+    exprs = d.get("x")
+    if not isinstance(exprs, list) or not all(isinstance(s, str) for s in exprs):
+        raise ScenarioError(f"desired.x = {exprs!r}: expected a list of expression strings")
+    if len(exprs) != arm.task_dim:
+        raise ScenarioError(
+            f"desired.x has {len(exprs)} expressions; the robots' task space "
+            f"({arm.task_name!r}) has {arm.task_dim} coordinates"
+        )
+    params = d.get("params", {})
+    if not isinstance(params, Mapping):
+        raise ScenarioError(f"desired.params = {params!r}: expected a table of numbers")
+    values = {k: read_number(params, k, "desired.params") for k in params}
+    return Trajectory.from_expressions(exprs, params=values or None, field="desired.x")
+
+
+def control_fields(data, graph: Digraph) -> dict:
+    """The [control] table, validated: the keyword arguments of ``schema.ControlSpec``. The
+    law's own keys (``options``) are checked by the law, once the spec is built."""
+    table = data.get("control")
+    law = table.get("law", "intermittent") if isinstance(table, Mapping) else "intermittent"
+    if law not in LAW_KINDS:
+        raise ScenarioError(f"control.law = {law!r}: expected one of "
+                            f"{', '.join(sorted(LAW_KINDS))}")
+    own_keys = LAW_KINDS[law].TABLE_KEYS
+    c = read_table(data, "control", "control", CONTROL_KEYS | own_keys)
+    n = graph.n_agents
+    lam = read_number(c, "lambda", "control", gt=0)
+    coupling = read_number(c, "c", "control", ge=0)
+    if ("pinned" in c) == ("pin_count" in c):
+        raise ScenarioError(
+            "control: give exactly one of pinned (a list of agents) or pin_count "
+            "(chooses agents in the order of Remark 4.1)"
+        )
+    if "pinned" in c:
+        pins = c["pinned"]
+        if not isinstance(pins, list) or not pins or any(
+            isinstance(p, bool) or not isinstance(p, int) for p in pins
+        ):
+            raise ScenarioError(f"control.pinned = {pins!r}: expected a list of agent numbers")
+        mask = np.zeros(n, dtype=bool)
+        for p in pins:
+            if not 1 <= p <= n:
+                raise ScenarioError(f"control.pinned: agent {p} is out of range 1..{n}")
+            if mask[p - 1]:
+                raise ScenarioError(f"control.pinned: agent {p} is listed twice")
+            mask[p - 1] = True
+    else:
+        count = c["pin_count"]
+        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= n:
+            raise ScenarioError(
+                f"control.pin_count = {count!r}: expected an integer in 1..{n}"
+            )
+        try:
+            mask = np.asarray(graph.pin(count, field="control.pin_count"), dtype=bool)
+        except ArmsyncError as exc:
+            raise ScenarioError(str(exc)) from exc
+    if "k" not in c:
+        raise ScenarioError("control.k: missing; give a gain (scalar or one per agent)")
+    kval = c["k"]
+    if isinstance(kval, list):
+        k = read_vector(kval, "control.k", n)
+    else:
+        k = np.full(n, read_number(c, "k", "control", gt=0))  # every pinned agent's gain
+    for i in range(n):
+        if k[i] < 0 or (mask[i] and k[i] <= 0):
+            need = "> 0 (agent is pinned)" if mask[i] else ">= 0"
+            raise ScenarioError(f"control.k[{i + 1}] = {k[i]:g}: expected {need}")
+    inverse = c.get("inverse", "exact")
+    if inverse not in INVERSES:
+        raise ScenarioError(f"control.inverse = {inverse!r}: expected one of {INVERSES}")
+    damping = read_number(c, "damping", "control", default=DEFAULT_DAMPING, gt=0)
+    sliding = c.get("sliding", "error")
+    if sliding not in SLIDING_FORMS:
+        raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
+                            f"{', '.join(SLIDING_FORMS)}")
+    options = {key: c[key] for key in own_keys if key in c}
+    return dict(law=law, lam=lam, c=coupling, k=k * mask, pinned=mask, inverse=inverse,
+                damping=damping, sliding=sliding, options=options)
+
+
+def parse_schedule(data, law: str) -> Schedule:
+    if "schedule" not in data:
+        if law == "continuous":
+            return AlwaysOn()
+        raise ScenarioError("schedule: missing; the intermittent law needs a work/rest schedule")
+    spec = data["schedule"]
+    if not isinstance(spec, Mapping):
+        raise ScenarioError(f"schedule = {spec!r}: expected a table")
+    # The kind (armsync.schedules.SCHEDULE_KINDS) validates its own table.
+    schedule = schedule_from_table(spec, "schedule")
+    if law == "continuous" and not isinstance(schedule, AlwaysOn):
+        raise ScenarioError(
+            f"schedule.kind = {spec.get('kind')!r}: control.law = 'continuous' applies law (28) "
+            "at all times; remove [schedule] or set schedule.kind = 'always'"
+        )
+    return schedule
+
+
+def parse_solver(data, inverse: str) -> SolverOptions:
+    s = read_table(data, "solver", "solver", SOLVER_KEYS, required=False)
+    method = s.get("method", SolverOptions().method)
+    if method not in SOLVERS:
+        raise ScenarioError(f"solver.method = {method!r}: expected one of {', '.join(SOLVERS)}")
+    defaults = SolverOptions()
+    kwargs: dict[str, Any] = dict(method=method)
+    kwargs["rtol"] = read_number(s, "rtol", "solver", default=defaults.rtol, gt=0)
+    kwargs["atol"] = read_number(s, "atol", "solver", default=defaults.atol, gt=0)
+    if "dt0" in s:
+        kwargs["dt0"] = read_number(s, "dt0", "solver", gt=0)
+    if "max_steps" in s:
+        ms = s["max_steps"]
+        if isinstance(ms, bool) or not isinstance(ms, int) or not 1 <= ms < 2**31:
+            raise ScenarioError(f"solver.max_steps = {ms!r}: expected a positive integer "
+                                f"below 2**31")
+        kwargs["max_steps"] = ms
+    kwargs["speed_limit"] = read_number(s, "speed_limit", "solver", default=defaults.speed_limit,
+                                        gt=0)
+    kwargs["desired_limit"] = read_number(s, "desired_limit", "solver",
+                                      default=defaults.desired_limit, gt=0)
+    kwargs["dt_min"] = read_number(s, "dt_min", "solver", default=defaults.dt_min, gt=0)
+    norm = s.get("error_norm", defaults.error_norm)
+    if norm not in ERROR_NORMS:
+        raise ScenarioError(f"solver.error_norm = {norm!r}: expected one of "
+                            f"{', '.join(ERROR_NORMS)}")
+    kwargs["error_norm"] = norm
+    # The singular watch guards the exact inverse; the damped inverse is bounded through
+    # singular configurations, so it is off there unless the file asks for it.
+    th = read_number(s, "singular_threshold", "solver",
+                     default=default_threshold(inverse) or 0.0, ge=0)
+    kwargs["singular_threshold"] = th if th > 0 else None
+    return SolverOptions(**kwargs)
+
+
+def default_threshold(inverse: str) -> float | None:
+    return SolverOptions().singular_threshold if inverse == "exact" else None
+
