@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.integrate
-from test_plugin_robot import PointMass  # noqa: F401  (registers the point-mass robot)
+from test_plugin_robot import NETWORK, SOLVER  # registers the point-mass robot
 
 from armsync.control import PinningControl, register_law
 from armsync.engine import Variation, simulate_batch
@@ -61,25 +61,7 @@ class HeldReference(PinningControl):
         return xd
 
 
-SCENARIO = """
-name = "held reference"
-[robots.light]
-kind = "point-mass-test"
-mass = 1.5
-[robots.heavy]
-kind = "point-mass-test"
-mass = 4.0
-[[agents]]
-robot = "light"
-q0 = [0.4, -0.3]
-[[agents]]
-robot = "heavy"
-q0 = [-0.5, 0.6]
-[[agents]]
-robot = "light"
-q0 = [0.1, 0.9]
-[graph]
-edges = [{from = 1, to = 2}, {from = 2, to = 3}, {from = 3, to = 2, weight = 0.5}]
+SCENARIO = 'name = "held reference"' + NETWORK + """
 [desired]
 x = ["0.3*sin(2*t)", "0.2*cos(t)"]
 [control]
@@ -94,13 +76,7 @@ kind = "always"
 [simulation]
 t0 = 0.0
 t1 = 3.0
-[solver]
-method = "tsit5"
-rtol = 1e-10
-atol = 1e-12
-[output]
-save_dt = 0.05
-"""
+""" + SOLVER
 
 MASSES = np.array([1.5, 4.0, 1.5])
 LAPLACIAN = np.array([[0.0, 0.0, 0.0], [-1.0, 1.5, -0.5], [0.0, -1.0, 1.0]])
@@ -112,7 +88,7 @@ def xd(t):
     return np.array([0.3 * np.sin(2 * t), 0.2 * np.cos(t)])
 
 
-def reference(t0, t1, q0):
+def reference(t0, t1, q0, dq0):
     """The same hybrid system by hand: m_i q_i'' = -c sum_j l_ij s_j - b_i (k s_i + lam e_i)
     with e_i = q_i - h, s_i = q_i' + lam e_i (J = I, M = m I, C = 0, x_d' = 0 while held),
     integrated by solve_ivp(DOP853) between sends; a send is the terminal event
@@ -124,7 +100,7 @@ def reference(t0, t1, q0):
         force = -C * LAPLACIAN @ s - PINNED[:, None] * (K * s + LAM * e)
         return np.concatenate([dq.ravel(), (force / MASSES[:, None]).ravel()])
 
-    held, z, t, events = xd(t0), np.concatenate([np.ravel(q0), np.zeros(6)]), t0, []
+    held, z, t, events = xd(t0), np.concatenate([np.ravel(q0), np.ravel(dq0)]), t0, []
     while True:
         def send(t, z, held=held):
             return np.sum((xd(t) - held) ** 2) - DELTA**2
@@ -148,7 +124,7 @@ def test_a_law_with_its_own_state_and_trigger_runs_from_toml_like_scipy(scenario
     assert isinstance(build_control(scenario), HeldReference)
     result = run_scenario(scenario)
     assert result.status.code == "ok", result.status.message
-    events, q_end = reference(0.0, 3.0, scenario.q0)
+    events, q_end = reference(0.0, 3.0, scenario.q0, scenario.dq0)
     assert 10 <= len(events) <= 200  # the trigger fires, and not on every step
     assert result.stats["num_law_events"] == len(events) == len(result.law_events)
     np.testing.assert_allclose(result.law_events, events, rtol=0, atol=EVENT_ATOL)
@@ -173,8 +149,8 @@ def test_a_batch_runs_the_law_per_member(scenario):
                            (0.0, 3.0), Variation(q0=np.stack([scenario.q0, scenario.q0 * 0.5])),
                            q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver,
                            save_dt=0.05)
-    events, q_end = reference(0.0, 3.0, scenario.q0)
+    events, q_end = reference(0.0, 3.0, scenario.q0, scenario.dq0)
     assert [s.code for s in batch.status] == ["ok", "ok"]
     np.testing.assert_allclose(batch.q[0, -1], q_end, rtol=0, atol=POSITION_ATOL)
-    _, q_half = reference(0.0, 3.0, scenario.q0 * 0.5)
+    _, q_half = reference(0.0, 3.0, scenario.q0 * 0.5, scenario.dq0)
     np.testing.assert_allclose(batch.q[1, -1], q_half, rtol=0, atol=POSITION_ATOL)

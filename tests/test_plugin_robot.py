@@ -69,8 +69,8 @@ class PointMass(AbstractArm):
 
 register_robot(PointMass)
 
-SCENARIO = """
-name = "point masses"
+# Three point masses on a small digraph (agent 1 pinned), shared with test_plugin_law.py.
+NETWORK = """
 [robots.light]
 kind = "point-mass-test"
 mass = 1.5
@@ -90,6 +90,16 @@ q0 = [0.1, 0.9]
 dq0 = [0.0, -0.5]
 [graph]
 edges = [{from = 1, to = 2}, {from = 2, to = 3}, {from = 3, to = 2, weight = 0.5}]
+"""
+SOLVER = """
+[solver]
+method = "tsit5"
+rtol = 1e-10
+atol = 1e-12
+[output]
+save_dt = 0.05
+"""
+SCENARIO = 'name = "point masses"' + NETWORK + """
 [desired]
 x = ["0.3", "-0.1"]
 [control]
@@ -101,13 +111,7 @@ k = 5.0
 [simulation]
 t0 = 0.0
 t1 = 2.0
-[solver]
-method = "tsit5"
-rtol = 1e-10
-atol = 1e-12
-[output]
-save_dt = 0.05
-"""
+""" + SOLVER
 
 MASSES = np.array([1.5, 4.0, 1.5])
 Q0 = np.array([[0.4, -0.3], [-0.5, 0.6], [0.1, 0.9]])
