@@ -1,13 +1,31 @@
 """`armsync design`: the whole-scenario report, its files and the synthesised scenario."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from armsync.cli import main
 from armsync.design.theorem import check_theorem
-from armsync.report.design_report import design_scenario, format_design, write_design
+from armsync.design.workflow import design_workflow
+from armsync.design.workflow_types import (
+    CheckEntry,
+    DesignReport,
+    NetworkBoundsEntry,
+    PrintedFigure,
+    RobotBoundsEntry,
+    SynthesisOutcome,
+)
+from armsync.io import json_ready
+from armsync.report.design_report import (
+    design_inputs,
+    design_scenario,
+    design_scenario_report,
+    format_design,
+    write_design,
+)
 from armsync.scenario import load_scenario
 
 PAPER = {"xi2_min": 79.7, "xi1_low": 73.3, "lambda_min": 37.0, "a1_lhs": 326.8,
@@ -109,3 +127,63 @@ def test_cli_design_prints_and_writes(tmp_path, capsys):
 def test_cli_design_bad_input(tmp_path, capsys):
     assert main(["design", "paper-fig4", "--eps", "-1", "--out", str(tmp_path)]) == 2
     assert "eps = -1.0" in capsys.readouterr().err
+
+
+# --- the typed workflow (armsync.design.workflow) ----------------------------------------
+def _without_timings(report: dict) -> str:
+    out = dict(report)
+    out.pop("timings")
+    return json.dumps(json_ready(out))
+
+
+def test_typed_report_is_the_dict(fig4_report):
+    typed = design_scenario_report(load_scenario("paper-fig4"), simulate=False,
+                                   log=lambda m: None)
+    assert isinstance(typed, DesignReport)
+    assert all(isinstance(r, RobotBoundsEntry) for r in typed.robots)
+    assert isinstance(typed.network_bounds, NetworkBoundsEntry)
+    assert all(isinstance(c, CheckEntry) for c in typed.checks)
+    assert all(isinstance(r, PrintedFigure) for r in typed.printed_figures)
+    assert typed.synthesis is None and typed.delta.simulation_run is None
+    assert [r.robot for r in typed.robots] == ["arm_a", "arm_b"]
+    assert typed.robots[0].agents == (1, 3, 5)
+    # same keys in the same order, same values: design.json does not change
+    assert list(typed.to_dict()) == list(fig4_report)
+    assert _without_timings(typed.to_dict()) == _without_timings(fig4_report)
+    text, expected = format_design(typed), format_design(fig4_report)
+    assert text.splitlines()[:-1] == expected.splitlines()[:-1]  # all but the timings
+
+
+def test_workflow_runs_through_its_callbacks():
+    inputs = design_inputs(load_scenario("paper-fig5"))
+    calls = []
+
+    class Stop(Exception):
+        pass
+
+    def simulate(design, inverse):
+        calls.append((design, inverse))
+        raise Stop
+
+    with pytest.raises(Stop):
+        design_workflow(inputs, simulate=simulate, log=lambda m: None)
+    assert calls == [(None, inputs.inverse)]  # the delta run: the network at its own gains
+
+    made = []
+    report = design_workflow(inputs, synthesize="k", c_max=500.0, k_max=5000.0,
+                             make_variant=lambda d: made.append(d) or f"variant {d.name}",
+                             log=lambda m: None)
+    syn = report.synthesis
+    assert isinstance(syn, SynthesisOutcome) and syn.check.holds and syn.simulation is None
+    assert made == [syn.design] and syn.design.name == "paper-fig5-synth-k"
+    assert np.all(syn.design.k[~inputs.pinned] == 0)
+    assert report.to_dict()["synthesis"]["scenario"] == "variant paper-fig5-synth-k"
+
+
+def test_design_layer_imports_no_scenario_or_report():
+    code = ("import sys, armsync.design.workflow, armsync.design.synthesis_run; "
+            "print([m for m in sys.modules if m.startswith(('armsync.scenario', "
+            "'armsync.report'))])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"

@@ -1,8 +1,12 @@
 """Design: model bounds, the Theorem 4.1 check and gain/pinning/schedule synthesis.
 
 Off the hot path: NumPy/SciPy for bounds and eigenvalues, cvxpy for the SDPs. This layer
-takes model objects (arms, digraphs, schedules), never scenario files; whole-scenario
-reports are built in :mod:`armsync.report.design_report`.
+takes model objects (arms, digraphs, schedules), never scenario files. The whole design
+workflow (``armsync design``) is ``workflow`` (``design_workflow``: bounds, delta, the checks,
+the printed figures, the longest rest; the synthesis and its simulation in
+``synthesis_run``), on ``workflow_types.DesignInputs`` and callbacks for the runs, returning
+typed results (``workflow_types.DesignReport``); ``report/design_report.py``, above the
+scenario layer, adapts a scenario to it and formats and writes the report.
 
 Modules: ``joint_bounds`` (Mbar, Mlow, Jbar, sigma over the joint space, any robot model),
 ``trajectory_bounds`` (inverse kinematics of x_d, sigma and delta on the ideal motion),
