@@ -14,7 +14,8 @@ A law is an equinox Module that subclasses :class:`AbstractLaw` and is registere
   :meth:`AbstractLaw.on_trigger` maps the law's state to its new value and the solve goes on
   from there (a non-terminal event, in the same compiled program). Known switching instants
   (work/rest) stay the schedule's; terminal stops stay the engine's (singular, speed, ...);
-- ``VARIABLE``: the parameters a batch may vary, by name, each per agent or shared.
+- ``VARIABLE``: the parameters a batch may vary, by name, each per agent or shared;
+- :attr:`AbstractLaw.jacobian_inverse`: which inverse of J it uses, for checks and messages.
 
 The torques see the law's state as a (state_size,) array ``state``. Every state-dependent
 trigger needs a minimum time between events of its own making (a dead band, a dwell time),
@@ -54,6 +55,12 @@ class AbstractLaw(eqx.Module):
     @abc.abstractmethod
     def inverse_in_use(self, work, coupling, state=None) -> jnp.ndarray:
         """(N,) bool: agents whose J_i^{-1} enters the torques at work flag ``work``."""
+
+    @property
+    def jacobian_inverse(self) -> str:
+        """Which inverse of J the torques use, ``"exact"`` or ``"damped"``: the start check
+        refuses |det J| = 0 only for the exact one, and statuses suggest the damped one."""
+        return "exact"
 
     def state_size(self, n_agents: int, task_dim: int) -> int:
         """How many numbers of state the law keeps (0: none)."""

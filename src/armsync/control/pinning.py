@@ -166,6 +166,10 @@ class PinningControl(AbstractLaw):
             sliding=sliding,
         )
 
+    @property
+    def jacobian_inverse(self) -> str:
+        return self.inverse
+
     def inverse_in_use(self, work, coupling: EdgeCoupling, state=None) -> jnp.ndarray:
         """(N,) bool: agents whose J_i^{-1} enters the right-hand side at work flag ``work``.
 

@@ -161,7 +161,7 @@ def simulate_batch(
         work0 = float(np.any((sb[r] <= mid) & (mid <= eb[r])))
         law = eqx.tree_at(lambda c: (c.k, c.c), control, (jnp.asarray(kb[r]),
                                                           jnp.asarray(cb[r])))
-        for i, manip in singular_start(network, law, work0, q0b[r], solver, control.inverse):
+        for i, manip in singular_start(network, law, work0, q0b[r], solver, control.jacobian_inverse):
             raise SimulationError(f"run {r + 1}, agent {i + 1} starts singular where the law "
                                   f"uses its J^-1: |det J| = {manip:.3g} <= threshold "
                                   f"{solver.singular_threshold or 0:g}")
@@ -187,7 +187,7 @@ def simulate_batch(
                                                seg_ends, save)
     ys, v_end, steps, log, times, diag = out
     expressions = getattr(desired, "expressions", None)
-    statuses = [status_of(_run_of(diag, r), solver, inverse=control.inverse, t1=t1,
+    statuses = [status_of(_run_of(diag, r), solver, inverse=control.jacobian_inverse, t1=t1,
                           expressions=expressions) for r in range(b)]
     if mode == "stack":
         statuses = _stacked_statuses(statuses, diag, solver)

@@ -117,7 +117,7 @@ def simulate(
     starts, ends = schedule.as_arrays(t0, t1)
     seg_ends = segment_ends(schedule, t0, t1)
     for i, manip in singular_start(network, control, first_work_flag(schedule, t0, seg_ends), q0,
-                                   solver, control.inverse):
+                                   solver, control.jacobian_inverse):
         raise SimulationError(
             f"agents[{i + 1}] starts singular where the law uses its J^-1: |det J| = "
             f"{manip:.3g} <= threshold {solver.singular_threshold or 0:g}; choose another "
@@ -140,7 +140,7 @@ def simulate(
 
     diag = diagnosis_dict(diag)
     status = status_of(diag, solver,
-                       inverse=control.inverse, t1=t1,
+                       inverse=control.jacobian_inverse, t1=t1,
                        expressions=getattr(desired, "expressions", None))
     t_end = float(diag["t"])
     # Saved instants the solve did not reach are inf; keep the rest, plus the state where it
