@@ -15,7 +15,6 @@ work for ``N = 100,000`` agents.
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -25,6 +24,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 
 from armsync.errors import GraphError
+from armsync.validate import is_integral, is_real, shown
 
 # Relative tolerance on a Laplacian's row sums in `from_laplacian`: rows are compared with
 # 1e-9 times the row's absolute sum, loose enough for a Laplacian written with rounded decimal
@@ -32,28 +32,6 @@ from armsync.errors import GraphError
 LAPLACIAN_ROW_SUM_RTOL = 1e-9
 
 _EDGE_KEYS = ("from", "to", "weight")
-
-
-def _is_int(x) -> bool:
-    """An integer agent number: an int (not bool), a NumPy integer or an integral float."""
-    if isinstance(x, bool | np.bool_):
-        return False
-    if isinstance(x, numbers.Integral):
-        return True
-    return isinstance(x, numbers.Real) and float(x).is_integer()
-
-
-def _show(x) -> str:
-    """repr of a user value, NumPy scalars and arrays shown as plain Python values."""
-    if isinstance(x, np.ndarray | np.generic):
-        x = x.tolist()
-    elif isinstance(x, Sequence) and not isinstance(x, str | bytes):
-        x = [v.item() if isinstance(v, np.generic) else v for v in x]
-    return repr(x)
-
-
-def _is_real(x) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,8 +55,8 @@ class Digraph:
 
     def __post_init__(self):
         n = self.n_agents
-        if not _is_int(n) or int(n) < 1:
-            raise GraphError(f"Digraph: n_agents = {_show(n)} must be an integer >= 1")
+        if not is_integral(n) or int(n) < 1:
+            raise GraphError(f"Digraph: n_agents = {shown(n)} must be an integer >= 1")
         n = int(n)
         arrays = {}
         for name, dtype in (("senders", np.int64), ("receivers", np.int64), ("weights", np.float64)):
@@ -114,7 +92,7 @@ class Digraph:
         bad = np.flatnonzero(~(np.isfinite(w) & (w > 0)))
         if bad.size:
             k = bad[0]
-            raise GraphError(f"Digraph: {edge(k)} has weight {_show(w[k])}; weights must be finite and > 0")
+            raise GraphError(f"Digraph: {edge(k)} has weight {shown(w[k])}; weights must be finite and > 0")
         if s.size > 1:
             key = r * n + s  # n <= ~3e9 keeps this inside int64
             order = np.argsort(key, kind="stable")
@@ -160,8 +138,8 @@ class Digraph:
         ``i`` receives from agent ``j`` with ``a_ij = w``. An ``(E, 2)`` or ``(E, 3)`` NumPy
         array is taken as a whole (fast for large graphs). Errors name ``field[k]``, k 1-based.
         """
-        if not _is_int(n_agents) or int(n_agents) < 1:
-            raise GraphError(f"{field}: n_agents = {_show(n_agents)} must be an integer >= 1")
+        if not is_integral(n_agents) or int(n_agents) < 1:
+            raise GraphError(f"{field}: n_agents = {shown(n_agents)} must be an integer >= 1")
         n = int(n_agents)
         if isinstance(edges, np.ndarray) and edges.ndim == 2 and edges.shape[1] in (2, 3):
             return cls._from_edge_array(edges, n, field)
@@ -184,25 +162,25 @@ class Digraph:
             elif isinstance(e, Sequence | np.ndarray) and not isinstance(e, str | bytes):
                 if len(e) not in (2, 3):
                     raise GraphError(
-                        f"{where} = {_show(e)}: an edge is (from, to) or (from, to, weight)"
+                        f"{where} = {shown(e)}: an edge is (from, to) or (from, to, weight)"
                     )
                 j, i = e[0], e[1]
                 w = e[2] if len(e) == 3 else 1.0
             else:
                 raise GraphError(
-                    f"{where} = {_show(e)}: an edge is (from, to), (from, to, weight) or "
+                    f"{where} = {shown(e)}: an edge is (from, to), (from, to, weight) or "
                     f"{{from = j, to = i, weight = w}}"
                 )
             for key, v in (("from", j), ("to", i)):
-                if not _is_int(v):
-                    raise GraphError(f"{where}: '{key}' = {_show(v)} must be an agent number 1..{n}")
+                if not is_integral(v):
+                    raise GraphError(f"{where}: '{key}' = {shown(v)} must be an agent number 1..{n}")
                 if not 1 <= int(v) <= n:
                     raise GraphError(f"{where}: '{key}' = {int(v)} is out of range 1..{n}")
             j, i = int(j), int(i)
             if i == j:
                 raise GraphError(f"{where}: self-loop {j} -> {i} (an agent does not receive from itself)")
-            if not _is_real(w) or not (np.isfinite(w) and w > 0):
-                raise GraphError(f"{where}: 'weight' = {_show(w)} must be a finite number > 0")
+            if not is_real(w) or not (np.isfinite(w) and w > 0):
+                raise GraphError(f"{where}: 'weight' = {shown(w)} must be a finite number > 0")
             if (j, i) in seen:
                 raise GraphError(
                     f"{where}: edge {j} -> {i} duplicates {field}[{seen[(j, i)] + 1}]; give each edge once"
@@ -226,7 +204,7 @@ class Digraph:
         for key, v in (("from", j), ("to", i)):
             bad = np.flatnonzero(~(np.isfinite(v) & (np.mod(v, 1) == 0)))
             if bad.size:
-                raise GraphError(f"{field}[{bad[0] + 1}]: '{key}' = {_show(v[bad[0]])} must be an agent number 1..{n}")
+                raise GraphError(f"{field}[{bad[0] + 1}]: '{key}' = {shown(v[bad[0]])} must be an agent number 1..{n}")
             bad = np.flatnonzero((v < 1) | (v > n))
             if bad.size:
                 raise GraphError(f"{field}[{bad[0] + 1}]: '{key}' = {int(v[bad[0]])} is out of range 1..{n}")
@@ -236,7 +214,7 @@ class Digraph:
             raise GraphError(f"{field}[{k + 1}]: self-loop {int(j[k])} -> {int(i[k])}")
         bad = np.flatnonzero(~(np.isfinite(w) & (w > 0)))
         if bad.size:
-            raise GraphError(f"{field}[{bad[0] + 1}]: 'weight' = {_show(w[bad[0]])} must be a finite number > 0")
+            raise GraphError(f"{field}[{bad[0] + 1}]: 'weight' = {shown(w[bad[0]])} must be a finite number > 0")
         try:
             return cls(n, j.astype(np.int64) - 1, i.astype(np.int64) - 1, w)
         except GraphError as err:  # duplicates: same message with the field in front
@@ -256,13 +234,13 @@ class Digraph:
         if bad.size:
             i, j = bad[0]
             raise GraphError(
-                f"{field}: entry (row {i + 1}, column {j + 1}) = {_show(A[i, j])} must be finite and >= 0"
+                f"{field}: entry (row {i + 1}, column {j + 1}) = {shown(A[i, j])} must be finite and >= 0"
             )
         diag = np.flatnonzero(np.diag(A) != 0)
         if diag.size:
             i = diag[0]
             raise GraphError(
-                f"{field}: diagonal entry (row {i + 1}, column {i + 1}) = {_show(A[i, i])} must be 0 "
+                f"{field}: diagonal entry (row {i + 1}, column {i + 1}) = {shown(A[i, i])} must be 0 "
                 f"(no self-loops)"
             )
         i, j = np.nonzero(A)
@@ -282,13 +260,13 @@ class Digraph:
         bad = np.argwhere(~np.isfinite(L))
         if bad.size:
             i, j = bad[0]
-            raise GraphError(f"{field}: entry (row {i + 1}, column {j + 1}) = {_show(L[i, j])} must be finite")
+            raise GraphError(f"{field}: entry (row {i + 1}, column {j + 1}) = {shown(L[i, j])} must be finite")
         off = L - np.diag(np.diag(L))
         bad = np.argwhere(off > 0)
         if bad.size:
             i, j = bad[0]
             raise GraphError(
-                f"{field}: off-diagonal entry (row {i + 1}, column {j + 1}) = {_show(L[i, j])} must be "
+                f"{field}: off-diagonal entry (row {i + 1}, column {j + 1}) = {shown(L[i, j])} must be "
                 f"<= 0 (l_ij = -a_ij)"
             )
         sums = L.sum(axis=1)
@@ -297,8 +275,8 @@ class Digraph:
         if bad.size:
             i = bad[0]
             raise GraphError(
-                f"{field}: row {i + 1} sums to {_show(sums[i])}, expected 0 (l_ii = in-degree = "
-                f"{_show(-off[i].sum())})"
+                f"{field}: row {i + 1} sums to {shown(sums[i])}, expected 0 (l_ii = in-degree = "
+                f"{shown(-off[i].sum())})"
             )
         return cls.from_adjacency(-off, field=field)
 
@@ -329,8 +307,8 @@ class Digraph:
             w = data.get("weight", 1.0)
             if u == v:
                 raise GraphError(f"{field}: self-loop on node {u!r}")
-            if not _is_real(w) or not (np.isfinite(w) and w > 0):
-                raise GraphError(f"{field}: edge {u!r} -> {v!r} has weight {_show(w)}; must be finite and > 0")
+            if not is_real(w) or not (np.isfinite(w) and w > 0):
+                raise GraphError(f"{field}: edge {u!r} -> {v!r} has weight {shown(w)}; must be finite and > 0")
             senders.append(index[u])
             receivers.append(index[v])
             weights.append(float(w))
@@ -424,8 +402,8 @@ class Digraph:
     def pin(self, pin_count: int, *, field: str = "pin_count") -> np.ndarray:
         """``(N,)`` bool mask of the first ``pin_count`` agents of :meth:`pinning_order`."""
         n = self.n_agents
-        if not _is_int(pin_count) or not 1 <= int(pin_count) <= n:
-            raise GraphError(f"{field} = {_show(pin_count)} must be an integer in 1..{n}")
+        if not is_integral(pin_count) or not 1 <= int(pin_count) <= n:
+            raise GraphError(f"{field} = {shown(pin_count)} must be an integer in 1..{n}")
         pin_count = int(pin_count)
         must = self.zero_in_degree()
         if pin_count < must.size:
@@ -471,10 +449,10 @@ def random_spanning_digraph(
     ``mean_degree``; fewer when the graph would be complete). Weights are 1, or uniform in
     [0.5, 2] when ``weighted``. Deterministic for a seed; O(N + E log E) time.
     """
-    if not _is_int(n_agents) or int(n_agents) < 1:
-        raise GraphError(f"n_agents = {_show(n_agents)} must be an integer >= 1")
-    if not _is_real(mean_degree) or not (np.isfinite(mean_degree) and mean_degree >= 0):
-        raise GraphError(f"mean_degree = {_show(mean_degree)} must be a finite number >= 0")
+    if not is_integral(n_agents) or int(n_agents) < 1:
+        raise GraphError(f"n_agents = {shown(n_agents)} must be an integer >= 1")
+    if not is_real(mean_degree) or not (np.isfinite(mean_degree) and mean_degree >= 0):
+        raise GraphError(f"mean_degree = {shown(mean_degree)} must be a finite number >= 0")
     n = int(n_agents)
     rng = np.random.default_rng(seed)
     perm = rng.permutation(n)

@@ -7,16 +7,35 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["is_real", "no_unknown", "real", "required", "vector"]
+__all__ = ["is_integral", "is_real", "no_unknown", "real", "required", "shown", "vector"]
 
 
 def is_real(value) -> bool:
     """A real number that is not a bool (TOML and JSON booleans are not numbers here)."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def is_integral(value) -> bool:
+    """An integer (agent number, count): an int (not bool), a NumPy integer or an integral
+    float."""
+    if isinstance(value, bool | np.bool_):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return isinstance(value, numbers.Real) and float(value).is_integer()
+
+
+def shown(value) -> str:
+    """repr of a user value for a message, NumPy scalars and arrays as plain Python values."""
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()
+    elif isinstance(value, Sequence) and not isinstance(value, str | bytes):
+        value = [v.item() if isinstance(v, np.generic) else v for v in value]
+    return repr(value)
 
 
 def real(value, field: str, *, error: type[Exception] = ValueError, gt=None, ge=None,

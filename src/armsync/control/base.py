@@ -31,6 +31,8 @@ from typing import ClassVar
 import equinox as eqx
 import jax.numpy as jnp
 
+from armsync.registry import register_kind
+
 __all__ = ["LAW_KINDS", "AbstractLaw", "register_law"]
 
 
@@ -89,10 +91,4 @@ LAW_KINDS: dict[str, type[AbstractLaw]] = {}
 
 def register_law(cls: type[AbstractLaw]) -> type[AbstractLaw]:
     """Class decorator: make ``cls`` the law of ``[control] law = cls.kind``."""
-    kind = getattr(cls, "kind", None)
-    if not isinstance(kind, str) or not kind:
-        raise TypeError(f"{cls.__name__}.kind = {kind!r}: expected a non-empty string")
-    if not (isinstance(cls, type) and issubclass(cls, AbstractLaw)):
-        raise TypeError(f"{cls!r} is not an AbstractLaw subclass")
-    LAW_KINDS[kind] = cls
-    return cls
+    return register_kind(LAW_KINDS, cls, AbstractLaw)

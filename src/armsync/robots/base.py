@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from armsync.errors import RobotError
+from armsync.registry import register_kind
 
 __all__ = ["ROBOT_KINDS", "AbstractArm", "register_robot", "robot_from_table", "stack_arms",
            "unstack_arm"]
@@ -158,13 +159,7 @@ ROBOT_KINDS: dict[str, type[AbstractArm]] = {}
 
 def register_robot(cls: type[AbstractArm]) -> type[AbstractArm]:
     """Class decorator: make ``cls`` the model of ``[robots.NAME] kind = cls.kind``."""
-    kind = getattr(cls, "kind", None)
-    if not isinstance(kind, str) or not kind:
-        raise TypeError(f"{cls.__name__}.kind = {kind!r}: expected a non-empty string")
-    if not (isinstance(cls, type) and issubclass(cls, AbstractArm)):
-        raise TypeError(f"{cls!r} is not an AbstractArm subclass")
-    ROBOT_KINDS[kind] = cls
-    return cls
+    return register_kind(ROBOT_KINDS, cls, AbstractArm)
 
 
 def robot_from_table(table: Mapping, field: str) -> AbstractArm:

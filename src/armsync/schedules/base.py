@@ -33,6 +33,7 @@ import jax.numpy as jnp  # float64: set when the armsync package is imported (ar
 import numpy as np
 
 from armsync.errors import ScheduleError
+from armsync.registry import register_kind
 
 __all__ = ["MAX_INTERVALS", "SCHEDULE_KINDS", "Schedule", "check_horizon", "check_intervals",
            "check_real", "format_interval", "merge_intervals", "register_schedule",
@@ -291,14 +292,7 @@ SCHEDULE_KINDS: dict[str, type[Schedule]] = {}
 
 def register_schedule(cls: type[Schedule]) -> type[Schedule]:
     """Class decorator: make ``cls`` the schedule of ``[schedule] kind = cls.kind``."""
-    kind = getattr(cls, "kind", None)
-    if not isinstance(kind, str) or not kind:
-        raise TypeError(f"{getattr(cls, '__name__', cls)!r}.kind = {kind!r}: expected a "
-                        "non-empty string")
-    if not (isinstance(cls, type) and issubclass(cls, Schedule)):
-        raise TypeError(f"{cls!r} is not a Schedule subclass")
-    SCHEDULE_KINDS[kind] = cls
-    return cls
+    return register_kind(SCHEDULE_KINDS, cls, Schedule)
 
 
 def schedule_from_table(table: Mapping, field: str = "schedule") -> Schedule:
