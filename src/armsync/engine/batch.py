@@ -2,7 +2,8 @@
 
 Every run of a batch shares the network's shape (agents, links, edges) and the number of
 switching instants of its schedule; anything else may differ per run: initial conditions,
-gains k_i, lambda, c, parameters of the desired trajectory, the work intervals. Each run
+the law's parameters that its ``VARIABLE`` declares (k_i, lambda, c of the pinning law),
+parameters of the desired trajectory, the work intervals. Each run
 keeps its own adaptive step size and its own status (diffrax's loop under ``jax.vmap``
 steps every member until all are done; a member that stopped is frozen), so one singular or
 diverging member does not spoil the others.
@@ -16,7 +17,9 @@ run's error is averaged away; one step size for all).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
+from collections.abc import Mapping
 
 import equinox as eqx
 import jax
@@ -39,6 +42,8 @@ from armsync.schedules import Schedule
 
 VARIABLE_FIELDS = ("q0", "dq0", "k", "lam", "c", "desired_params", "work_starts",
                    "work_ends")
+# Fields of Variation that are aliases of the law's parameters of the same name.
+LAW_ALIASES = ("k", "lam", "c")
 MODES = ("vmap", "stack")
 
 
@@ -48,10 +53,14 @@ class Variation:
 
     Attributes:
         q0, dq0: (B, N, n) initial joint angles and speeds.
-        k: (B, N) gains (0 for unpinned agents); lam, c: (B,).
+        k: (B, N) gains (0 for unpinned agents); lam, c: (B,). Aliases of ``law["k"]``,
+            ``law["lam"]``, ``law["c"]`` (give each once).
         desired_params: (B, P) values of the desired trajectory's named parameters.
         work_starts, work_ends: (B, S) work intervals (as ``Schedule.as_arrays``), the same
             S for every run; the switching instants are their finite entries.
+        law: per-run values of the law's parameters, by the names of its ``VARIABLE``
+            (dotted attribute paths, e.g. ``"leader.threshold"``): (B, N) for an ``"agent"``
+            parameter, (B,) for a ``"shared"`` one. Those not given keep the law's value.
     """
 
     q0: np.ndarray | None = None
@@ -62,11 +71,19 @@ class Variation:
     desired_params: np.ndarray | None = None
     work_starts: np.ndarray | None = None
     work_ends: np.ndarray | None = None
+    law: Mapping[str, np.ndarray] | None = None
 
     @property
     def n_runs(self) -> int:
-        sizes = {np.shape(getattr(self, f))[0] for f in VARIABLE_FIELDS
-                 if getattr(self, f) is not None}
+        if self.law is not None and not isinstance(self.law, Mapping):
+            raise SimulationError(f"variation.law is a {type(self.law).__name__}; expected a "
+                                  "mapping of parameter names to per-run values")
+        given = [(f, getattr(self, f)) for f in VARIABLE_FIELDS if getattr(self, f) is not None]
+        for label, value in given + [(f"law[{n!r}]", v) for n, v in (self.law or {}).items()]:
+            if not np.ndim(value):
+                raise SimulationError(f"variation.{label} = {value!r} has shape (); expected "
+                                      "the runs first")
+        sizes = {np.shape(v)[0] for v in [v for _, v in given] + list((self.law or {}).values())}
         if len(sizes) > 1:
             raise SimulationError(f"variation fields have different run counts {sorted(sizes)}")
         if not sizes:
@@ -75,8 +92,11 @@ class Variation:
 
     def take(self, index) -> Variation:
         """The runs at ``index`` (a slice or an index array)."""
+        law = None if self.law is None else {name: np.asarray(v)[index]
+                                             for name, v in self.law.items()}
         return Variation(**{f: None if getattr(self, f) is None else
-                            np.asarray(getattr(self, f))[index] for f in VARIABLE_FIELDS})
+                            np.asarray(getattr(self, f))[index] for f in VARIABLE_FIELDS},
+                         law=law)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,22 +171,19 @@ def simulate_batch(
     sb = _per_run(variation.work_starts, starts, b, starts.shape, "work_starts")
     eb = _per_run(variation.work_ends, ends, b, ends.shape, "work_ends")
     seg_ends = _segment_ends(sb, eb, t0, t1)
-    kb = _per_run(variation.k, np.asarray(control.k), b, (n_agents,), "k")
-    lamb = _per_run(variation.lam, float(control.lam), b, (), "lam")
-    cb = _per_run(variation.c, float(control.c), b, (), "c")
+    lawb = _law_per_run(variation, control, b, n_agents)
     pb = _per_run(variation.desired_params, np.asarray(desired.params), b,
                   np.shape(desired.params), "desired_params")
     for r in range(b):
         mid = 0.5 * (t0 + seg_ends[r, 0])
         work0 = float(np.any((sb[r] <= mid) & (mid <= eb[r])))
-        law = eqx.tree_at(lambda c: (c.k, c.c), control, (jnp.asarray(kb[r]),
-                                                          jnp.asarray(cb[r])))
+        law = _with(control, lawb, [jnp.asarray(v[r]) for v in lawb.values()])
         for i, manip in singular_start(network, law, work0, q0b[r], solver, control.jacobian_inverse):
             raise SimulationError(f"run {r + 1}, agent {i + 1} starts singular where the law "
                                   f"uses its J^-1: |det J| = {manip:.3g} <= threshold "
                                   f"{solver.singular_threshold or 0:g}")
     ts = save_times(t0, t1, save_dt)
-    stateful = control.state_size(n_agents, network.arms.task_dim) > 0
+    stateful = control.state_size(network) > 0
     if stateful and mode == "stack":
         raise SimulationError(f"mode 'stack' runs one law for the whole block-diagonal "
                               f"network; {type(control).__name__} keeps a state of its own "
@@ -178,7 +195,7 @@ def simulate_batch(
         law_state = jnp.stack([initial_law_state(shared, t0, q0b[r]) for r in range(b)])
     v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents))),
                             law_state))
-    laws = (kb, lamb, cb, pb, sb, eb)
+    laws = (lawb, pb, sb, eb)
     if mode == "vmap":
         out, compile_s, run_s = _solve_vmap(network, control, desired, solver, ts, v0, laws,
                                             seg_ends, save)
@@ -205,16 +222,64 @@ def simulate_batch(
                        **series)
 
 
-def _per_run(value, shared, b, shape, name):
+def _per_run(value, shared, b, shape, name, what="runs first"):
     if value is None:
         return np.broadcast_to(np.asarray(shared, dtype=float), (b, *shape)).copy()
     arr = np.asarray(value, dtype=float)
     if arr.shape != (b, *shape):
         raise SimulationError(f"variation.{name} has shape {arr.shape}; expected "
-                              f"{(b, *shape)} (runs first)")
+                              f"{(b, *shape)} ({what})")
     if name not in ("work_starts", "work_ends") and not np.all(np.isfinite(arr)):
-        raise SimulationError(f"variation.{name} has non-finite entries")
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise SimulationError(f"variation.{name} has non-finite entries ({arr[bad]} at "
+                              f"index {bad}); expected finite numbers")
     return arr
+
+
+def _resolve(tree, name: str):
+    """The attribute of ``tree`` at the dotted path ``name``."""
+    return functools.reduce(getattr, name.split("."), tree)
+
+
+def _with(tree, names, values, is_leaf=None):
+    """``tree`` with the attributes at the dotted paths ``names`` set to ``values``."""
+    names = tuple(names)
+    if not names:
+        return tree
+    return eqx.tree_at(lambda t: tuple(_resolve(t, n) for n in names), tree, tuple(values),
+                       is_leaf=is_leaf)
+
+
+def _law_per_run(variation, control, b, n_agents):
+    """{name: (B, N) or (B,)} for every parameter in the law's VARIABLE, in its order: the
+    variation's values (checked) or the law's own, broadcast."""
+    law_name, variable = type(control).__name__, dict(type(control).VARIABLE)
+    given = {n: (n, getattr(variation, n)) for n in LAW_ALIASES
+             if getattr(variation, n) is not None}
+    for name, value in (variation.law or {}).items():
+        if name in given:
+            raise SimulationError(f"variation.{name} and variation.law[{name!r}] both set the "
+                                  f"law's {name!r}: give it once")
+        given[name] = (f"law[{name!r}]", value)
+    for name, (label, _) in given.items():
+        if name not in variable:
+            raise SimulationError(f"variation.{label}: {law_name} has no variable parameter "
+                                  f"{name!r}; its VARIABLE allows "
+                                  f"{', '.join(map(repr, variable)) or 'none'}")
+    out = {}
+    for name, where in variable.items():
+        try:
+            own = _resolve(control, name)
+        except AttributeError as exc:
+            raise SimulationError(f"{law_name}.VARIABLE names {name!r}: {exc}") from None
+        if where not in ("agent", "shared"):
+            raise SimulationError(f"{law_name}.VARIABLE[{name!r}] = {where!r}: expected "
+                                  "'agent' or 'shared'")
+        shape, what = (((n_agents,), "an 'agent' parameter: runs first, one value per agent")
+                       if where == "agent" else ((), "a 'shared' parameter: one value per run"))
+        label, value = given.get(name, (name, None))
+        out[name] = _per_run(value, own, b, shape, label, what)
+    return out
 
 
 def _segment_ends(starts, ends, t0, t1):
@@ -235,16 +300,16 @@ def _segment_ends(starts, ends, t0, t1):
 
 def _problems(network, control, desired, laws):
     """One Problem with a leading run axis on every per-run leaf, and its vmap axes."""
-    kb, lamb, cb, pb, sb, eb = laws
-    ctl = eqx.tree_at(lambda c: (c.k, c.lam, c.c), control,
-                      (jnp.asarray(kb), jnp.asarray(lamb), jnp.asarray(cb)))
+    lawb, pb, sb, eb = laws
+    # Every VARIABLE parameter is on the run axis, varied or not: one structure (and one
+    # compiled program) per law type.
+    ctl = _with(control, lawb, [jnp.asarray(v) for v in lawb.values()])
     des = eqx.tree_at(lambda d: d.params, desired, jnp.asarray(pb))
     problem = Problem(network=network, control=ctl, desired=des, starts=jnp.asarray(sb),
                       ends=jnp.asarray(eb))
     axes = jax.tree_util.tree_map(lambda _: None, problem)
-    axes = eqx.tree_at(lambda a: (a.control.k, a.control.lam, a.control.c, a.desired.params,
-                                  a.starts, a.ends), axes, (0,) * 6,
-                       is_leaf=lambda x: x is None)
+    batched = [f"control.{n}" for n in lawb] + ["desired.params", "starts", "ends"]
+    axes = _with(axes, batched, (0,) * len(batched), is_leaf=lambda x: x is None)
     return problem, axes
 
 
@@ -307,14 +372,16 @@ def _solve_vmap(network, control, desired, solver, ts, v0, laws, seg_ends, save)
 
 def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, save):
     """B runs as one network of B N agents (block-diagonal edges)."""
-    kb, lamb, cb, pb, sb, eb = laws
-    b = kb.shape[0]
+    lawb, pb, sb, eb = laws
+    b = pb.shape[0]
     n, d = network.n_agents, network.n_dof
-    for name, arr in (("lam", lamb), ("c", cb), ("desired_params", pb), ("work_starts", sb),
-                      ("work_ends", eb)):
+    agent = {name: type(control).VARIABLE[name] == "agent" for name in lawb}
+    shared = [(name, v) for name, v in lawb.items() if not agent[name]]
+    for name, arr in (*shared, ("desired_params", pb), ("work_starts", sb), ("work_ends", eb)):
         if not np.all(arr == arr[:1]):
             raise SimulationError(f"mode 'stack' needs the same {name} for every run (it is "
-                                  "one system with one lambda, c, x_d and schedule); use 'vmap'")
+                                  "one system with one value of each shared law parameter, "
+                                  "one x_d and one schedule); use mode 'vmap'")
     edges = network.coupling
     offsets = (np.arange(b) * n)[:, None]
     coupling = EdgeCoupling.from_edges(np.asarray(edges.senders)[None] + offsets,
@@ -322,9 +389,14 @@ def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, sa
                                        np.tile(np.asarray(edges.weights), b), b * n)
     arms = jax.tree_util.tree_map(
         lambda a: jnp.tile(a, (b,) + (1,) * (a.ndim - 1)) if a.ndim else a, network.arms)
-    ctl = eqx.tree_at(lambda c: (c.k, c.pinned, c.lam, c.c), control,
-                      (jnp.asarray(kb.reshape(-1)), jnp.tile(control.pinned, b),
-                       jnp.asarray(lamb[0]), jnp.asarray(cb[0])))
+    # The law's per-agent arrays (leading dimension N: gains, the pinned set, ...) for B N
+    # agents; scalars stay; then the varied parameters, agents' run after run.
+    ctl = jax.tree_util.tree_map(
+        lambda a: jnp.tile(a, (b,) + (1,) * (a.ndim - 1))
+        if isinstance(a, (jax.Array, np.ndarray)) and a.ndim and a.shape[0] == n else a,
+        control)
+    ctl = _with(ctl, lawb, [jnp.asarray(v.reshape(-1) if agent[name] else v[0])
+                            for name, v in lawb.items()])
     des = eqx.tree_at(lambda dd: dd.params, desired, jnp.asarray(pb[0]))
     problem = Problem(network=Network(arms=arms, coupling=coupling), control=ctl, desired=des,
                       starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]))
