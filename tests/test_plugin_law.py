@@ -39,26 +39,26 @@ class HeldReference(PinningControl):
     TABLE_KEYS: ClassVar[frozenset] = frozenset({"delta"})
 
     @classmethod
-    def from_spec(cls, spec, options, field="control"):
+    def from_spec(cls, spec, options, field="control", context=None):
         law = super().from_spec(spec, options, field)
         delta = real(options.get("delta", 0.05), f"{field}.delta", error=ScenarioError, gt=0)
         return type(law)(**{**vars(law), "delta": delta})
 
-    def state_size(self, n_agents, task_dim):
-        return task_dim
+    def state_size(self, network):
+        return network.arms.task_dim
 
-    def initial_state(self, t0, x0, xd0, dxd0):
-        return xd0
+    def initial_state(self, inputs):
+        return inputs.xd
 
-    def torques(self, work, x, dx, dq, jac, xd, dxd, coupling, state=None, unit=None):
-        return super().torques(work, x, dx, dq, jac, state, jnp.zeros_like(state), coupling,
-                               unit=unit)
+    def torques(self, inputs, state=None, unit=None):
+        return self.torques_from(inputs.work, inputs.x, inputs.dx, inputs.dq, inputs.jac,
+                                 state, jnp.zeros_like(state), inputs.coupling, unit=unit)
 
-    def trigger(self, t, x, dx, xd, dxd, state):
-        return jnp.sum((xd - state) ** 2) - self.delta**2
+    def trigger(self, inputs, state):
+        return jnp.sum((inputs.xd - state) ** 2) - self.delta**2
 
-    def on_trigger(self, t, x, dx, xd, dxd, state):
-        return xd
+    def on_trigger(self, inputs, state):
+        return inputs.xd
 
 
 SCENARIO = 'name = "held reference"' + NETWORK + """

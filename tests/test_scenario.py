@@ -365,6 +365,7 @@ ZERO_4 = [[0.0] * 4 for _ in range(4)]
 
 # (id, edits, how the message starts: the TOML path, for some cases followed by what must
 # come next (the field named once, then the value or the reason), other text it contains)
+NETWORKED = ("control.law", "networked")
 BAD = [
     ("unknown-top-level-key", [("colour", "red")], "scenario.colour", "unknown field"),
     ("unknown-key-in-control", [("control.lamda", 37)], "control.lamda", "allowed"),
@@ -481,6 +482,56 @@ BAD = [
     ("boolean-pin-count", [("control.pin_count", True)], "control.pin_count", "integer"),
     ("string-for-number", [("control.lambda", "37")], "control.lambda", "finite number"),
     ("table-expected", [("control", 3)], "control", "expected a table"),
+    # The networked law's channels (docs/communication.md).
+    ("link-negative-threshold", [NETWORKED, ("control.leader", {"send": "event",
+                                                                 "threshold": -0.1})],
+     "control.leader.threshold", ">= 0"),
+    ("link-negative-period", [NETWORKED, ("control.leader", {"send": "periodic",
+                                                              "period": -1.0})],
+     "control.leader.period", "> 0"),
+    ("link-delay-past-horizon", [NETWORKED, ("control.leader", {
+        "send": "periodic", "period": 20.0, "delay": 15.0})], "control.leader.delay",
+     "horizon"),
+    ("link-delay-past-spacing", [NETWORKED, ("control.leader", {
+        "send": "periodic", "period": 0.01, "delay": 0.02})], "control.leader.delay",
+     "in flight"),
+    ("link-loss-above-one", [NETWORKED, ("control.leader", {"send": "periodic",
+                                                             "period": 0.1, "loss": 1.5})],
+     "control.leader.loss", "<= 1"),
+    ("link-unknown-rule", [NETWORKED, ("control.leader", {"send": "sometimes"})],
+     "control.leader.send", "event"),
+    ("link-unknown-key", [NETWORKED, ("control.leader", {"send": "periodic", "period": 0.1,
+                                                          "jitter": 1})],
+     "control.leader.jitter", "unknown"),
+    ("link-missing-period", [NETWORKED, ("control.leader", {"send": "periodic"})],
+     "control.leader.period", "missing"),
+    ("link-model-needs-exosystem", [NETWORKED, ("control.leader", {
+        "send": "event", "threshold": 0.01, "predictor": "model"})],
+     "control.leader.predictor", "exosystem"),
+    ("link-drop-unknown-channel", [NETWORKED, ("control.neighbours", {
+        "send": "periodic", "period": 0.1, "drop": [[1, 2, 3]]})],
+     "control.neighbours.drop[1]", "no channel"),
+    ("link-drop-message-zero", [NETWORKED, ("control.leader", {
+        "send": "periodic", "period": 0.1, "drop": [[1, 0]]})],
+     "control.leader.drop[1]", "never lost"),
+    ("link-neighbour-predictor", [NETWORKED, ("control.neighbours", {
+        "send": "periodic", "period": 0.1, "predictor": "first-order"})],
+     "control.neighbours.predictor", "hold"),
+    ("link-stream-with-loss", [NETWORKED, ("control.leader", {"send": "continuous",
+                                                               "loss": 0.1})],
+     "control.leader", "streams"),
+    ("networked-rest-mode", [NETWORKED, ("control.rest", "sometimes")], "control.rest",
+     "off"),
+    ("exosystem-unstable", [("desired", {"kind": "exosystem", "S": [[0.1, 0.0], [0.0, 0.0]],
+                                         "C": [[1.0, 0.0], [0.0, 1.0]], "w0": [1.0, 1.0]})],
+     "desired.S", "marginally stable"),
+    ("exosystem-jordan-block", [("desired", {"kind": "exosystem", "S": [[0.0, 1.0], [0.0, 0.0]],
+                                             "C": [[1.0, 0.0], [0.0, 1.0]],
+                                             "w0": [1.0, 1.0]})],
+     "desired.S", "Jordan block"),
+    ("exosystem-wrong-C", [("desired", {"kind": "exosystem", "S": [[0.0]], "C": [[1.0]],
+                                        "w0": [1.0]})], "desired.C", "2 rows"),
+    ("event-log-size", [("solver", {"event_log": 0})], "solver.event_log", "integer"),
 ]
 
 

@@ -25,7 +25,7 @@ def sliding(form, inverse, q, dq, *, damping=1e-3):
     dx = [sum(jac[i][j] * dq_rows[j] for j in range(2)) for i in range(2)]
     xd, dxd = jnp.asarray([1.1, 0.7]), jnp.asarray([0.4, -0.3])
     coupling = EdgeCoupling.from_edges([], [], [], len(q))
-    _, _, s = control.torques(1.0, x, dx, dq_rows, jac, xd, dxd, coupling)
+    _, _, s = control.torques_from(1.0, x, dx, dq_rows, jac, xd, dxd, coupling)
     return np.stack([np.asarray(v) for v in s], axis=1)
 
 

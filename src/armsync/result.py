@@ -61,8 +61,11 @@ class Result:
             with the watch off). The first ``armsync.engine.guard.LOG_SIZE`` are listed.
         passage_counts: (N,) every such passage, per agent.
         law_events: times [s] of the control law's own events (its non-terminal triggers;
-            the first ``armsync.engine.solve.EVENT_LOG_SIZE``; ``stats["num_law_events"]``
-            counts all). Empty for a law without a trigger.
+            the first ``solver.event_log``; ``stats["num_law_events"]`` counts all). Empty
+            for a law without a trigger.
+        communication: what crossed the network, per channel
+            (:class:`armsync.communication.log.CommunicationLog`), or None if the law does
+            not say.
     """
 
     t: np.ndarray
@@ -86,6 +89,7 @@ class Result:
     passages: list = dataclasses.field(default_factory=list)
     passage_counts: np.ndarray | None = None
     law_events: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    communication: object | None = None
 
     def __post_init__(self):
         if self.x is None and self.tracking_error is None:

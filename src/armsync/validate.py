@@ -39,9 +39,9 @@ def shown(value) -> str:
 
 
 def real(value, field: str, *, error: type[Exception] = ValueError, gt=None, ge=None,
-         finite: bool = True) -> float:
+         le=None, finite: bool = True) -> float:
     """``value`` as a float, checked: a real number, finite unless ``finite=False``,
-    > ``gt`` and >= ``ge`` where given."""
+    > ``gt``, >= ``ge`` and <= ``le`` where given."""
     if not is_real(value) or (finite and not math.isfinite(value)):
         kind = "a finite number" if finite else "a number"
         raise error(f"{field} = {value!r}: expected {kind}")
@@ -49,6 +49,8 @@ def real(value, field: str, *, error: type[Exception] = ValueError, gt=None, ge=
         raise error(f"{field} = {value!r}: expected a number > {gt:g}")
     if ge is not None and not value >= ge:
         raise error(f"{field} = {value!r}: expected a number >= {ge:g}")
+    if le is not None and not value <= le:
+        raise error(f"{field} = {value!r}: expected a number <= {le:g}")
     return float(value)
 
 

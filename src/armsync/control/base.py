@@ -12,12 +12,15 @@ A law is an equinox Module that subclasses :class:`AbstractLaw` and is registere
 - its **trigger**: :meth:`AbstractLaw.trigger` is a scalar whose up-crossing through zero is
   an event, located by the solver's root finder (not on a grid); at the event
   :meth:`AbstractLaw.on_trigger` maps the law's state to its new value and the solve goes on
-  from there (a non-terminal event, in the same compiled program). Known switching instants
-  (work/rest) stay the schedule's; terminal stops stay the engine's (singular, speed, ...);
+  from there (a non-terminal event, in the same compiled program), and
+  :meth:`AbstractLaw.log_entry` says what to keep of it (a message log). Known switching
+  instants (work/rest) stay the schedule's, and :meth:`AbstractLaw.at_switch` may act on
+  them; terminal stops stay the engine's (singular, speed, ...);
 - ``VARIABLE``: the parameters a batch may vary, by name, each per agent or shared;
 - :attr:`AbstractLaw.jacobian_inverse`: which inverse of J it uses, for checks and messages.
 
-The torques see the law's state as a (state_size,) array ``state``. Every state-dependent
+Every method sees the network at one instant as a :class:`LawInputs` and the law's state as
+a (state_size,) array ``state``. Every state-dependent
 trigger needs a minimum time between events of its own making (a dead band, a dwell time),
 so that no run can chatter: the engine counts events against the step budget.
 """
@@ -25,34 +28,61 @@ so that no run can chatter: the engine counts events against the step budget.
 from __future__ import annotations
 
 import abc
+import dataclasses
 from collections.abc import Mapping
 from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from armsync.registry import register_kind
 
-__all__ = ["LAW_KINDS", "AbstractLaw", "register_law"]
+__all__ = ["LAW_KINDS", "AbstractLaw", "LawContext", "LawInputs", "RunRecord", "register_law"]
+
+
+class LawInputs(eqx.Module):
+    """What a law sees of the network at one instant, on the engine's row layout.
+
+    Attributes:
+        t: the time [s]; work: the schedule's flag (1.0 work time, 0.0 rest time).
+        q, dq: lists of n arrays of shape (N,), joint angles and speeds.
+        x, dx: lists of m arrays of shape (N,), task positions and velocities.
+        jac: m lists of n arrays of shape (N,), the task Jacobians.
+        xd, dxd: (m,) the leader's x_d and x_d' (the true ones: what a law passes on to the
+            agents is its business, e.g. through channels).
+        ddxd: (m,) x_d'', or None on the right-hand side (only triggers and events get it).
+        coupling: the digraph (:class:`armsync.control.pinning.EdgeCoupling`).
+    """
+
+    t: jnp.ndarray
+    work: jnp.ndarray
+    q: list
+    dq: list
+    x: list
+    dx: list
+    jac: list
+    xd: jnp.ndarray
+    dxd: jnp.ndarray
+    ddxd: jnp.ndarray | None
+    coupling: eqx.Module
 
 
 class AbstractLaw(eqx.Module):
     """One control law for all N agents (gains as arrays with an agent axis)."""
 
     kind: ClassVar[str]
-    # Parameters a batch may vary: attribute name -> "agent" ((N,) per run) or "shared"
-    # (one value per run).
+    # Parameters a batch may vary: attribute name (dotted for a field of a field) ->
+    # "agent" ((N,) per run) or "shared" (one value per run).
     VARIABLE: ClassVar[Mapping[str, str]] = {}
     # True when the law has a state-dependent trigger (the engine then watches it).
     TRIGGERED: ClassVar[bool] = False
 
     @abc.abstractmethod
-    def torques(self, work, x, dx, dq, jac, xd, dxd, coupling, state=None, unit=None):
-        """(coupling torque, u, s), each a list of n arrays of shape (N,), at one instant:
-        ``work`` the schedule's flag, ``x``/``dx`` m rows of task positions and velocities,
-        ``dq`` n rows of joint speeds, ``jac`` m lists of n rows, ``xd``/``dxd`` (m,) the
-        desired trajectory, ``coupling`` the digraph
-        (:class:`armsync.control.pinning.EdgeCoupling`), ``state`` the law's state."""
+    def torques(self, inputs: LawInputs, state=None, unit=None):
+        """(coupling torque, u, s), each a list of n arrays of shape (N,), at one instant;
+        ``state`` is the law's state ((state_size,)); ``unit`` a 1.0 that XLA cannot fold
+        (:func:`armsync._fastmath.materialize`), for values worth computing once."""
 
     @abc.abstractmethod
     def inverse_in_use(self, work, coupling, state=None) -> jnp.ndarray:
@@ -64,25 +94,87 @@ class AbstractLaw(eqx.Module):
         refuses |det J| = 0 only for the exact one, and statuses suggest the damped one."""
         return "exact"
 
-    def state_size(self, n_agents: int, task_dim: int) -> int:
-        """How many numbers of state the law keeps (0: none)."""
+    def state_size(self, network) -> int:
+        """How many numbers of state the law keeps (0: none) for ``network``
+        (:class:`armsync.engine.closed_loop.Network`: ``n_agents``, ``n_dof``,
+        ``arms.task_dim``, ``coupling``)."""
         return 0
 
-    def initial_state(self, t0, x0, xd0, dxd0) -> jnp.ndarray:
-        """(state_size,) at t0; ``x0`` m rows of the agents' task positions."""
+    def initial_state(self, inputs: LawInputs) -> jnp.ndarray:
+        """(state_size,) at t0 (``inputs`` at t0, ``ddxd`` given)."""
         return jnp.zeros((0,))
 
-    def state_rate(self, t, x, dx, xd, dxd, state) -> jnp.ndarray:
+    def state_rate(self, inputs: LawInputs, state) -> jnp.ndarray:
         """d state / dt between events: zero (a held value) unless the law says otherwise."""
         return jnp.zeros_like(state)
 
-    def trigger(self, t, x, dx, xd, dxd, state):
+    def at_switch(self, inputs: LawInputs, state) -> jnp.ndarray:
+        """The law's state on entering a segment of the schedule (``inputs.work`` is the new
+        segment's flag): unchanged unless the law acts at the schedule's switching instants."""
+        return state
+
+    def trigger(self, inputs: LawInputs, state):
         """A scalar whose up-crossing through 0 is an event (only when ``TRIGGERED``)."""
         raise NotImplementedError(f"{type(self).__name__} has no trigger")
 
-    def on_trigger(self, t, x, dx, xd, dxd, state) -> jnp.ndarray:
-        """The law's state just after an event at t."""
+    def on_trigger(self, inputs: LawInputs, state) -> jnp.ndarray:
+        """The law's state just after an event at ``inputs.t``."""
         raise NotImplementedError(f"{type(self).__name__} has no trigger")
+
+    def log_size(self, network) -> int:
+        """Numbers the engine keeps per event (:meth:`log_entry`); 0: only its time."""
+        return 0
+
+    def log_entry(self, inputs: LawInputs, before, after) -> jnp.ndarray:
+        """(log_size,) to keep for an event at ``inputs.t`` that took the law's state from
+        ``before`` to ``after`` (e.g. which channels sent a message)."""
+        return jnp.zeros((0,))
+
+    def communication(self, run):
+        """What crossed the network in a finished run
+        (:class:`armsync.communication.log.CommunicationLog`), or None if the law does not
+        say. ``run`` (:class:`RunRecord`) has what the engine kept."""
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class LawContext:
+    """What a law's table may be checked against when it is built from a scenario
+    (``from_spec(spec, options, field, context)``): the digraph as an
+    :class:`armsync.control.pinning.EdgeCoupling`, the arms' joints and task dimension, x_d
+    and the horizon."""
+
+    coupling: object
+    n_dof: int
+    task_dim: int
+    desired: object
+    t_span: tuple[float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """What the engine kept of a finished run for :meth:`AbstractLaw.communication`.
+
+    Attributes:
+        t0, t_end: where the run started and ended [s]; work_time: seconds of work time
+            in [t0, t_end] (the schedule's).
+        event_times: (K,) the logged events' times; event_log: (K, log_size) their entries
+            (the first ``solver.event_log``); events: how many there were in all.
+        final_state: the law's state at t_end.
+        coupling: the digraph (:class:`armsync.control.pinning.EdgeCoupling`); task_dim,
+            n_dof: the arms' task dimension and joints.
+    """
+
+    t0: float
+    t_end: float
+    work_time: float
+    event_times: np.ndarray
+    event_log: np.ndarray
+    events: int
+    final_state: np.ndarray
+    coupling: object
+    task_dim: int
+    n_dof: int
 
 
 # Registered laws by their [control] law name.

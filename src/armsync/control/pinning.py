@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync._fastmath import gram_rows, materialize, solve_rows, transpose_times_rows
+from armsync.communication.log import network_channels, streamed_log
 from armsync.control.base import LAW_KINDS, AbstractLaw, register_law
 from armsync.errors import SimulationError
 
@@ -108,6 +109,13 @@ class EdgeCoupling(eqx.Module):
                                    indices_are_sorted=True)
         return into - self.in_degree.reshape(-1, *trailing) * s
 
+    def consensus_of(self, s: jnp.ndarray, heard: jnp.ndarray) -> jnp.ndarray:
+        """sum_j a_ij (heard_ij - s_i): eq. (8) with what receiver i has of s_j on edge
+        e = (j -> i) (``heard``, shape (E,), in this coupling's edge order) in place of s_j."""
+        into = jax.ops.segment_sum(self.weights * heard, self.receivers,
+                                   num_segments=self.n_agents, indices_are_sorted=True)
+        return into - self.in_degree * s
+
 
 @register_law
 class PinningControl(AbstractLaw):
@@ -138,9 +146,10 @@ class PinningControl(AbstractLaw):
     TABLE_KEYS: ClassVar[frozenset] = frozenset()
 
     @classmethod
-    def from_spec(cls, spec, options, field: str = "control"):
+    def from_spec(cls, spec, options, field: str = "control", context=None):
         """The law of a validated ``[control]`` table (``spec``, the common fields of the
-        pinning family) and its own extra keys (``options``, validated here)."""
+        pinning family) and its own extra keys (``options``, validated here); ``context``
+        (:class:`armsync.control.base.LawContext`) is the scenario's network and x_d."""
         return cls.build(k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
                          inverse=spec.inverse, damping=spec.damping, sliding=spec.sliding)
 
@@ -195,28 +204,39 @@ class PinningControl(AbstractLaw):
             return solve_rows(jac, v)
         return transpose_times_rows(jac, solve_rows(gram_rows(jac), v))
 
-    def torques(self, work, x, dx, dq, jac, xd, dxd, coupling: EdgeCoupling, state=None,
-                unit=None):
-        """Coupling and control torques of all agents at one instant, on rows.
+    def torques(self, inputs, state=None, unit=None):
+        """Coupling and control torques of all agents at one instant, on rows, from
+        ``inputs`` (:class:`armsync.control.base.LawInputs`): the work flag, x, dx, dq, J,
+        x_d, x_d' and the digraph. ``unit``: if given, s is computed once and stored
+        (:func:`armsync._fastmath.materialize`) rather than once per edge.
 
-        Args:
-            work: scalar bool/float, 1 in work time and 0 in rest time.
-            x, dx: lists of m arrays of shape (N,): end-effector positions and velocities.
-            dq: list of n arrays of shape (N,): joint velocities (the "reference" form).
-            jac: m lists of n arrays of shape (N,): the Jacobians.
-            xd, dxd: (m,) desired position and velocity.
-            unit: if given, s is computed once and stored
-                (:func:`armsync._fastmath.materialize`) rather than once per edge.
         Returns:
             (coupling_torque, u, s), each a list of n arrays of shape (N,).
         """
-        m, n = len(jac), len(jac[0])
+        return self.torques_from(inputs.work, inputs.x, inputs.dx, inputs.dq, inputs.jac,
+                                 inputs.xd, inputs.dxd, inputs.coupling, unit=unit)
+
+    def sliding_variable(self, x, dx, dq, jac, xd, dxd):
+        """s_i of eq. (6) of every agent (n rows), in the form ``self.sliding``, from the
+        x_d and x_d' the agents use (``xd``/``dxd``: (m,), or m rows of (N,) when each agent
+        uses its own value, e.g. its prediction of the leader's)."""
+        m = len(jac)
         e = [x[i] - xd[i] for i in range(m)]
         if self.sliding == "reference":
             r = self.solve_jacobian(jac, [dxd[i] - self.lam * e[i] for i in range(m)])
-            s = [dq[j] - r[j] for j in range(n)]
-        else:
-            s = self.solve_jacobian(jac, [dx[i] - dxd[i] + self.lam * e[i] for i in range(m)])
+            return [dq[j] - r[j] for j in range(len(r))]
+        return self.solve_jacobian(jac, [dx[i] - dxd[i] + self.lam * e[i] for i in range(m)])
+
+    def torques_from(self, work, x, dx, dq, jac, xd, dxd, coupling: EdgeCoupling, unit=None,
+                     neighbour_s=None):
+        """:meth:`torques` on explicit arguments: ``x``, ``dx`` m rows, ``dq`` n rows, ``jac``
+        m lists of n rows, ``xd``/``dxd`` the values the agents use (as in
+        :meth:`sliding_variable`). ``neighbour_s``: if given, a function from the agents' s
+        (n rows) to what each receiver has of its in-neighbours' s_j, per edge (n arrays of
+        shape (E,)); by default the exact s_j (law (9))."""
+        m, n = len(jac), len(jac[0])
+        e = [x[i] - xd[i] for i in range(m)]
+        s = self.sliding_variable(x, dx, dq, jac, xd, dxd)
         if unit is not None:
             stored = materialize(jnp.stack(s), unit)
             s = [stored[j] for j in range(n)]
@@ -225,11 +245,24 @@ class PinningControl(AbstractLaw):
         # configuration in rest time, or of an agent nothing reads).
         on = jnp.asarray(work) > 0
         coupled = on & (self.c > 0) & coupling.connected
-        tau_coupling = [jnp.where(coupled, self.c * coupling.consensus(sj), 0.0) for sj in s]
+        if neighbour_s is None:
+            sums = [coupling.consensus(sj) for sj in s]
+        else:
+            sums = [coupling.consensus_of(sj, heard) for sj, heard in zip(s, neighbour_s(s),
+                                                                          strict=True)]
+        tau_coupling = [jnp.where(coupled, self.c * total, 0.0) for total in sums]
         pinned = on & (self.pinned > 0)
         jt_e = transpose_times_rows(jac, e)
         u = [jnp.where(pinned, -self.k * s[j] - self.lam * jt_e[j], 0.0) for j in range(n)]
         return tau_coupling, u, s
+
+    def communication(self, run):
+        """Law (9) streams: the leader's x_d to every agent and each s_j over its edges, in
+        work time (all the time for law (28)), and nothing in rest time."""
+        coupling = run.coupling
+        channels = network_channels(coupling.n_agents, coupling.senders, coupling.receivers,
+                                    run.task_dim, run.n_dof)
+        return streamed_log(channels, run.work_time, run.t_end - run.t0, run.t0)
 
 
 # Law (28) is law (9) working at all times: the same module under its own name.

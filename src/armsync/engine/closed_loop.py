@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from armsync._fastmath import det_rows, gram_rows, materialize, matvec_rows, solve_rows, unit_like
-from armsync.control.base import AbstractLaw
+from armsync.control.base import AbstractLaw, LawInputs
 from armsync.control.pinning import EdgeCoupling
 from armsync.engine.layout import joint_matrix, law_state_of, state_rows
 from armsync.schedules import work_indicator
@@ -116,12 +116,13 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state
         xd, dxd = materialize(xd, unit), materialize(dxd, unit)
     if work is None:
         work = work_indicator(t, problem.starts, problem.ends)
-    tau_c, u, s = problem.control.torques(work, x, dx, dq, jac, xd, dxd, network.coupling,
-                                          state=law_state, unit=unit)
+    inputs = LawInputs(t=t, work=work, q=q, dq=dq, x=x, dx=dx, jac=jac, xd=xd, dxd=dxd,
+                       ddxd=None, coupling=network.coupling)
+    tau_c, u, s = problem.control.torques(inputs, state=law_state, unit=unit)
     ddq = solve_rows(mass, [tau_c[j] + u[j] - cdq[j] for j in range(n)])
     effort = sum(uj**2 for uj in u)
     signals = dict(x=x, dx=dx, xd=xd, dxd=dxd, u=u, coupling=tau_c, s=s, ddq=ddq,
-                   manip=jnp.abs(jacobian_measure(jac)), work=work)
+                   manip=jnp.abs(jacobian_measure(jac)), work=work, inputs=inputs)
     return ddq, effort, signals
 
 
@@ -137,7 +138,8 @@ def closed_loop(t, y, problem: Problem, work=None, law_state=None):
     ddq, effort, sig = closed_loop_rows(t, [q[..., a] for a in range(n)],
                                         [dq[..., a] for a in range(n)], problem, work=work,
                                         law_state=law_state)
-    signals = {k: joint_matrix(v) if isinstance(v, list) else v for k, v in sig.items()}
+    signals = {k: joint_matrix(v) if isinstance(v, list) else v for k, v in sig.items()
+               if k != "inputs"}
     return (dq, joint_matrix(ddq), effort), signals
 
 
@@ -162,20 +164,21 @@ def flat_field(t, v, segment: Segment):
     for k, row in enumerate(rows):
         out = jax.lax.dynamic_update_slice_in_dim(out, row, k * n, axis=-1)
     if state.shape[-1]:
-        rate = law.state_rate(t, sig["x"], sig["dx"], sig["xd"], sig["dxd"], state)
+        rate = law.state_rate(sig["inputs"], state)
         out = jax.lax.dynamic_update_slice_in_dim(out, rate, len(rows) * n, axis=-1)
     return out
 
 
-def law_signals(t, v, problem: Problem):
-    """(x rows, dx rows, x_d, x_d', the law's state) at (t, flat v): what a law's trigger
-    reads."""
+def law_inputs(t, v, problem: Problem, work) -> LawInputs:
+    """What the law's trigger and events read at (t, flat v) with the work flag ``work``:
+    kinematics and x_d, x_d', x_d'' (:class:`armsync.control.base.LawInputs`)."""
     n, d = problem.network.n_agents, problem.network.n_dof
     q, dq, _ = state_rows(v, n, d)
     x, jac = problem.network.arms.kinematics_rows(q)
     dx = matvec_rows(jac, dq)
-    xd, dxd = desired_state(problem.desired, t)
-    return x, dx, xd, dxd, law_state_of(v, n, d)
+    xd, dxd, ddxd = desired_derivatives(problem.desired, t)
+    return LawInputs(t=t, work=work, q=q, dq=dq, x=x, dx=dx, jac=jac, xd=xd, dxd=dxd,
+                     ddxd=ddxd, coupling=problem.network.coupling)
 
 
 def metric_signals(t, v, problem: Problem):

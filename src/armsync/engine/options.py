@@ -33,6 +33,10 @@ SAVE_MODES = ("trajectory", "metrics")
 # systems that stack independent runs (an RMS would average one run's error away).
 ERROR_NORMS = ("rms", "max")
 
+# The event log is a buffer in the compiled program (per run of a batch): bounded so that a
+# typo cannot ask for gigabytes.
+MAX_EVENT_LOG = 1_000_000
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class SolverOptions:
@@ -59,6 +63,9 @@ class SolverOptions:
         dt_min: stop with status ``stalled`` when the step size the controller asks for
             falls below this [s] (or below 1024 ulps of t) and below the step just made.
         error_norm: ``"rms"`` (default) or ``"max"`` norm of the step's scaled error.
+        event_log: how many of a law's events (their times and
+            :meth:`~armsync.control.base.AbstractLaw.log_entry`, e.g. messages) a run keeps;
+            all are counted. Only laws with a trigger keep any.
     """
 
     method: str = "dopri8"
@@ -74,6 +81,7 @@ class SolverOptions:
     # few hundred steps once the field has a pole (docs/scenarios.md, "When a run stops").
     dt_min: float = 1e-12
     error_norm: str = "rms"
+    event_log: int = 4096
 
     def __post_init__(self):
         if self.error_norm not in ERROR_NORMS:
@@ -93,6 +101,9 @@ class SolverOptions:
         if not (isinstance(self.max_steps, int) and 0 < self.max_steps < 2**31):
             raise SimulationError(f"solver.max_steps = {self.max_steps!r}: expected a positive "
                                   f"integer below 2**31")
+        if not (isinstance(self.event_log, int) and 1 <= self.event_log <= MAX_EVENT_LOG):
+            raise SimulationError(f"solver.event_log = {self.event_log!r}: expected an integer "
+                                  f"in 1..{MAX_EVENT_LOG}")
         th = self.singular_threshold
         if th is not None and not (np.isfinite(th) and th >= 0):
             raise SimulationError(
@@ -106,7 +117,8 @@ class SolverOptions:
 
     def setup(self) -> Setup:
         """What a compiled solve is built for; everything else it reads as values."""
-        return Setup(method=self.method, error_norm=self.error_norm, watch=self.watch)
+        return Setup(method=self.method, error_norm=self.error_norm, watch=self.watch,
+                     event_log=self.event_log)
 
     def limits(self) -> Limits:
         return Limits(rtol=jnp.asarray(float(self.rtol)), atol=jnp.asarray(float(self.atol)),
@@ -121,12 +133,13 @@ class SolverOptions:
 @dataclasses.dataclass(frozen=True)
 class Setup:
     """The options that shape a compiled solve: the solver, the error norm, whether the
-    singular watch is on. One compiled program serves every value of the others
+    singular watch is on, the size of the event log. One compiled program serves every value of the others
     (:class:`Limits`), so a sweep over tolerances or limits compiles once."""
 
     method: str
     error_norm: str
     watch: bool
+    event_log: int = 4096
 
 
 class Limits(eqx.Module):

@@ -11,9 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync.control.base import AbstractLaw
-from armsync.engine.closed_loop import (Network, Problem, closed_loop, desired_state,
-                                        jacobian_measures, metric_signals)
+from armsync.control.base import AbstractLaw, RunRecord
+from armsync.engine.closed_loop import (Network, Problem, closed_loop, jacobian_measures,
+                                        law_inputs, metric_signals)
 from armsync.engine.guard import refine_passages
 from armsync.engine.layout import flatten, law_state_of, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
@@ -135,7 +135,7 @@ def simulate(
     start = time.perf_counter()
     with progress_bar(progress, desc=str((metadata or {}).get("scenario", "armsync run"))):
         out = jax.block_until_ready(compiled(*inputs))
-    ts_saved, ys_saved, v_end, stats, log, diag, event_times = out
+    ts_saved, ys_saved, v_end, stats, log, diag, (event_times, event_log) = out
     run_s = time.perf_counter() - start
 
     diag = diagnosis_dict(diag)
@@ -191,6 +191,13 @@ def simulate(
         passages=passage_records(log, refine_passages(log, network.arms), t_end),
         passage_counts=np.asarray(log.counts),
         law_events=law_event_times(event_times, stats["num_law_events"], t_end),
+        communication=control.communication(RunRecord(
+            t0=t0, t_end=t_end, work_time=_work_time(schedule, t0, t_end),
+            event_times=law_event_times(event_times, stats["num_law_events"], t_end),
+            event_log=np.asarray(event_log)[:stats["num_law_events"]],
+            events=stats["num_law_events"],
+            final_state=np.asarray(law_state_of(jnp.asarray(v_end), n_agents, n_dof)),
+            coupling=network.coupling, task_dim=network.arms.task_dim, n_dof=n_dof)),
         **series,
     )
 
@@ -199,17 +206,24 @@ def initial_law_state(problem: Problem, t0: float, q0) -> jnp.ndarray | None:
     """The law's state at t0 (:meth:`armsync.control.base.AbstractLaw.initial_state`), or
     None for a law without one. ``q0``: (N, n)."""
     network = problem.network
-    if not problem.control.state_size(network.n_agents, network.arms.task_dim):
+    if not problem.control.state_size(network):
         return None
-    x0, _ = network.arms.kinematics_rows([jnp.asarray(q0)[:, a] for a in range(network.n_dof)])
-    xd0, dxd0 = desired_state(problem.desired, jnp.asarray(float(t0)))
-    return jnp.asarray(problem.control.initial_state(jnp.asarray(float(t0)), x0, xd0, dxd0),
+    t = jnp.asarray(float(t0))
+    v = flatten((jnp.asarray(q0, dtype=float), jnp.zeros(jnp.shape(q0)),
+                 jnp.zeros(network.n_agents)))
+    work = jnp.asarray(work_indicator(t, problem.starts, problem.ends), float)
+    return jnp.asarray(problem.control.initial_state(law_inputs(t, v, problem, work)),
                        dtype=float)
+
+
+def _work_time(schedule: Schedule, t0: float, t_end: float) -> float:
+    """Seconds of work time in [t0, t_end]."""
+    return float(schedule.work_fraction(t0, t_end)) * (t_end - t0) if t_end > t0 else 0.0
 
 
 def law_event_times(event_times, count: int, t_end: float) -> np.ndarray:
     """The logged times of the law's events up to ``t_end`` (the first
-    :data:`armsync.engine.solve.EVENT_LOG_SIZE`; ``count`` says how many there were)."""
+    ``solver.event_log``; ``count`` says how many there were)."""
     times = np.asarray(event_times, dtype=float)
     return times[np.isfinite(times) & (times <= t_end)][:count]
 

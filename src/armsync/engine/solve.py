@@ -27,8 +27,7 @@ from jax.api_util import shaped_abstractify
 from armsync._initial_step import initial_step
 from armsync.config import ensure_configured
 from armsync.engine.closed_loop import (Problem, Segment, desired_derivatives, flat_field,
-                                       law_signals,
-                                        flat_measures, metric_signals)
+                                        flat_measures, law_inputs, metric_signals)
 from armsync.engine.guard import PassageLog, StepGuard
 from armsync.engine.layout import law_state_of
 from armsync.engine.options import SOLVERS, Limits, Setup
@@ -38,8 +37,6 @@ from armsync.schedules import work_indicator
 
 # Outcomes of the solve loop (``Outcome.code``).
 RUNNING, COMPLETED, STOPPED, BAD_FIELD, STALLED, BUDGET, FAILED = range(7)
-# Times of the law's events (its non-terminal triggers) kept per run; all are counted.
-EVENT_LOG_SIZE = 256
 
 
 class Diagnosis(eqx.Module):
@@ -76,7 +73,9 @@ class _Carry(eqx.Module):
     log: PassageLog
     diagnosis: Diagnosis
     events: jnp.ndarray          # the law's events so far
-    event_times: jnp.ndarray     # (EVENT_LOG_SIZE,) the first ones, inf beyond
+    event_times: jnp.ndarray     # (setup.event_log,) the first ones, inf beyond
+    event_log: jnp.ndarray       # (setup.event_log, law.log_size(N)) what the law keeps
+    fresh: jnp.ndarray           # True on entering segment k (the law's at_switch is due)
 
 
 def _nan_is_inf(norm):
@@ -127,7 +126,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
     ``window`` is the largest number of saved instants one segment holds; ``progress``
     feeds :func:`armsync.engine.progress.progress_bar`. Returns (saved
     instants (T,) with inf where not reached, saved values, v at the end, stats, the
-    passage log (:class:`armsync.engine.guard.PassageLog`), diagnosis).
+    passage log (:class:`armsync.engine.guard.PassageLog`), diagnosis, (the law's event
+    times, their log entries)).
     """
     solver = SOLVERS[setup.method]()
     watch = setup.watch
@@ -143,7 +143,9 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
 
     def law_trigger(t, y, args, **kwargs):
         problem = args.problem
-        return problem.control.trigger(t, *law_signals(t, y, problem))
+        network = problem.network
+        return problem.control.trigger(law_inputs(t, y, problem, args.work),
+                                       law_state_of(y, network.n_agents, network.n_dof))
 
     # A law with a trigger joins the stops as one more margin, -trigger (its up-crossing is
     # a down-crossing here): the solve ends at whichever crosses first, and the loop tells
@@ -186,8 +188,36 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             desired=desired, dt=dt,
             work=segment.work)
 
+    def enter(problem: Problem, k, t, v, segment_ends, log_width):
+        """On entering segment k at t: the law's state as :meth:`AbstractLaw.at_switch`
+        leaves it and then, for a law with a trigger, any event due at t (a trigger that
+        reached 0 exactly where the last segment ended is not a crossing the next solve
+        could see). Returns (v, whether an event happened, its log entry)."""
+        network = problem.network
+        work = jnp.asarray(work_indicator(0.5 * (t + segment_ends[k]), problem.starts,
+                                          problem.ends), v.dtype)
+        state = law_state_of(v, network.n_agents, network.n_dof)
+        none = jnp.zeros((), bool), jnp.zeros((log_width,), v.dtype)
+        if not state.shape[-1]:
+            return (v, *none)
+        law = problem.control
+        offset = v.shape[-1] - state.shape[-1]
+        state = law.at_switch(law_inputs(t, v, problem, work), state).astype(v.dtype)
+        v = jax.lax.dynamic_update_slice_in_dim(v, state, offset, axis=-1)
+        if not type(law).TRIGGERED:
+            return (v, *none)
+        inputs = law_inputs(t, v, problem, work)
+        due = law.trigger(inputs, state) >= 0
+        renewed = law.on_trigger(inputs, state).astype(v.dtype)
+        row = law.log_entry(inputs, state, renewed).astype(v.dtype)
+        v = jnp.where(due, jax.lax.dynamic_update_slice_in_dim(v, renewed, offset, axis=-1), v)
+        return v, due, row
+
     def solve(problem: Problem, v0, ts, segment_ends, limits: Limits):
         triggered = type(problem.control).TRIGGERED
+        # Only a law with a trigger has events to keep.
+        log_rows = setup.event_log if triggered else 1
+        log_width = problem.control.log_size(problem.network) if triggered else 0
         event = triggered_event if triggered else stop_event
         n_segments = segment_ends.shape[0]
         n_saved = ts.shape[0]
@@ -215,10 +245,22 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                         ts=jnp.full((n_saved + window,), jnp.inf, ts.dtype), ys=ys0,
                         log=PassageLog.empty(network.n_agents, network.n_dof),
                         diagnosis=diag0, events=int0,
-                        event_times=jnp.full((EVENT_LOG_SIZE,), jnp.inf, ts.dtype))
+                        event_times=jnp.full((log_rows,), jnp.inf, ts.dtype),
+                        event_log=jnp.zeros((log_rows, log_width), v0.dtype),
+                        fresh=jnp.ones((), bool))
 
         def body(c: _Carry) -> _Carry:
             t_next = segment_ends[c.k]
+            entering = c.fresh & (c.pending == RUNNING) & (c.outcome == RUNNING)
+            v_in, due, due_row = enter(problem, c.k, c.t, c.v, segment_ends, log_width)
+            due = entering & due
+            c = eqx.tree_at(
+                lambda cc: (cc.v, cc.events, cc.event_times, cc.event_log), c,
+                (jnp.where(entering, v_in, c.v), c.events + due.astype(jnp.int32),
+                 jnp.where(due, c.event_times.at[c.events].set(c.t, mode="drop"),
+                           c.event_times),
+                 jnp.where(due, c.event_log.at[c.events].set(due_row, mode="drop"),
+                           c.event_log)))
             segment, det = segment_at(problem, c.k, c.t, c.v, segment_ends, limits)
             h0, f0 = initial_step(flat_field, c.t, c.v, segment, order=order, rtol=limits.rtol,
                                   atol=limits.atol, norm=norm, t_end=t_next)
@@ -278,20 +320,25 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
 
             result = sol.result
             last = c.k == n_segments - 1
+            event_row = jnp.zeros((log_width,), v0.dtype)
             if triggered:
                 law_fired = -law_trigger(t_fin, v_fin, segment) <= event_value(t_fin, v_fin,
                                                                                segment)
-                restart = (result == diffrax.RESULTS.event_occurred) & law_fired
+                # An event at the end of the horizon changes nothing that is integrated: the
+                # run is complete there (a message sent at t1 is not sent).
+                at_end = t_fin >= segment_ends[-1]
+                law_done = (result == diffrax.RESULTS.event_occurred) & law_fired & at_end
+                restart = (result == diffrax.RESULTS.event_occurred) & law_fired & ~at_end
                 state = law_state_of(v_fin, network.n_agents, network.n_dof)
-                x, dx, xd, dxd, _ = law_signals(t_fin, v_fin, problem)
-                renewed = problem.control.on_trigger(t_fin, x, dx, xd, dxd, state)
-                offset = v_fin.shape[-1] - state.shape[-1]
+                inputs = law_inputs(t_fin, v_fin, problem, segment.work)
+                renewed = problem.control.on_trigger(inputs, state).astype(v_fin.dtype)
+                event_row = problem.control.log_entry(inputs, state, renewed).astype(v0.dtype)
                 v_fin = jnp.where(restart, jax.lax.dynamic_update_slice_in_dim(
-                    v_fin, renewed.astype(v_fin.dtype), offset, axis=-1), v_fin)
+                    v_fin, renewed, v_fin.shape[-1] - state.shape[-1], axis=-1), v_fin)
             else:
-                restart = jnp.zeros((), bool)
+                restart = law_done = jnp.zeros((), bool)
             solved = _code(jnp.where(
-                restart, RUNNING, jnp.where(
+                restart, RUNNING, jnp.where(law_done, COMPLETED, jnp.where(
                 result == diffrax.RESULTS.event_occurred, STOPPED,
                 jnp.where(result == diffrax.RESULTS.successful,
                           jnp.where(last, COMPLETED, RUNNING),
@@ -299,7 +346,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                                     jnp.where(t_fin >= t_next,
                                               jnp.where(last, COMPLETED, RUNNING), BUDGET),
                                     jnp.where(result == diffrax.RESULTS.dt_min_reached,
-                                              STALLED, FAILED))))))
+                                              STALLED, FAILED)))))))
             # A stop found at this segment's start is final now (its state was evaluated
             # here); one found by the solve is final after the next pass evaluates it.
             decided_here = now != RUNNING
@@ -312,6 +359,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             restarted = (~decided_here) & restart
             event_times = jnp.where(restarted, c.event_times.at[c.events].set(t_fin, mode="drop"),
                                     c.event_times)
+            event_log = jnp.where(restarted, c.event_log.at[c.events].set(event_row, mode="drop"),
+                                  c.event_log)
             return _Carry(
                 k=jnp.where(advance, c.k + 1, c.k), t=jnp.where(decided_here, c.t, t_fin),
                 v=jnp.where(decided_here, c.v, v_fin),
@@ -321,14 +370,15 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                 rejected=c.rejected + _count(sol.stats["num_rejected_steps"]),
                 segments=c.segments + jnp.where(decided_here, 0, 1), outcome=outcome,
                 pending=pending, ts=ts_buf, ys=ys_buf, log=guard.log, diagnosis=diag,
-                events=c.events + restarted.astype(jnp.int32), event_times=event_times)
+                events=c.events + restarted.astype(jnp.int32), event_times=event_times,
+                event_log=event_log, fresh=advance)
 
         final = jax.lax.while_loop(lambda c: c.outcome == RUNNING, body, carry0)
         stats = dict(num_steps=final.steps, num_accepted_steps=final.accepted,
                      num_rejected_steps=final.rejected, num_segments=final.segments,
                      num_law_events=final.events)
         return (final.ts[:n_saved], jax.tree_util.tree_map(lambda a: a[:n_saved], final.ys),
-                final.v, stats, final.log, final.diagnosis, final.event_times)
+                final.v, stats, final.log, final.diagnosis, (final.event_times, final.event_log))
 
     return jax.jit(solve)
 

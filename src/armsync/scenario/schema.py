@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from armsync.control import LAW_KINDS, AbstractLaw
+from armsync.control.base import LawContext
 from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling
 from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
@@ -188,7 +189,8 @@ def _build(data: dict, source_name: str) -> Scenario:
         raise ScenarioError(f"simulation.t1 = {t1:g}: expected a time after t0 = {t0:g}")
 
     control = ControlSpec(**control_fields(data, graph))
-    _law(control)  # the law checks its own keys now, before anything is compiled
+    context = _context(arms, graph, desired, (t0, t1))
+    _law(control, context)  # the law checks its own keys now, before anything is compiled
     schedule = parse_schedule(data, control.law)
     solver = parse_solver(data, control.inverse)
     desired.check_finite(t0, t1, field="desired.x")
@@ -215,7 +217,7 @@ def _build(data: dict, source_name: str) -> Scenario:
                             "keeps only the errors")
 
     design = DesignSpec(**design_fields(data))
-    _check_initial_jacobians(arms, graph, control, schedule, q0, solver, (t0, t1))
+    _check_initial_jacobians(arms, graph, control, schedule, q0, solver, context)
     return Scenario(
         name=name, description=description, robot_names=robot_names, arms=tuple(arms),
         q0=q0, dq0=dq0, graph=graph, desired=desired, schedule=schedule, control=control,
@@ -231,27 +233,33 @@ def build_network(scenario: Scenario) -> Network:
 
 def build_control(scenario: Scenario) -> AbstractLaw:
     """The engine's law of a scenario."""
-    return _law(scenario.control)
+    return _law(scenario.control, _context(scenario.arms, scenario.graph, scenario.desired,
+                                           scenario.t_span))
+
+
+def _context(arms, graph: Digraph, desired, t_span) -> LawContext:
+    return LawContext(coupling=EdgeCoupling.from_digraph(graph), n_dof=arms[0].n_dof,
+                      task_dim=arms[0].task_dim, desired=desired, t_span=tuple(t_span))
 
 
 def _network(arms, graph: Digraph) -> Network:
     return Network(arms=stack_arms(arms), coupling=EdgeCoupling.from_digraph(graph))
 
 
-def _law(spec: ControlSpec) -> AbstractLaw:
+def _law(spec: ControlSpec, context: LawContext) -> AbstractLaw:
     try:  # the law validates its own keys; its messages name the field
-        return LAW_KINDS[spec.law].from_spec(spec, spec.options, "control")
+        return LAW_KINDS[spec.law].from_spec(spec, spec.options, "control", context)
     except ArmsyncError as exc:
         raise ScenarioError(str(exc)) from exc
 
 
 def _check_initial_jacobians(arms, graph, control: ControlSpec, schedule, q0,
-                             solver: SolverOptions, t_span):
+                             solver: SolverOptions, context: LawContext):
     """Refuse a start where the law uses an agent's J^-1 at a singular configuration
     (:func:`armsync.engine.singular_start`); elsewhere a singular start is legal."""
-    t0, t1 = t_span
+    t0, t1 = context.t_span
     ends = segment_ends(schedule, t0, t1)
-    for i, manip in singular_start(_network(arms, graph), _law(control),
+    for i, manip in singular_start(_network(arms, graph), _law(control, context),
                                    first_work_flag(schedule, t0, ends), q0, solver,
                                    control.inverse):
         raise ScenarioError(

@@ -14,12 +14,14 @@ import numpy as np
 from armsync.control import LAW_KINDS
 from armsync.control.pinning import INVERSES, SLIDING_FORMS
 from armsync.desired import Trajectory
+from armsync.exosystem import Exosystem
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
 from armsync.robots import AbstractArm, robot_from_table
 from armsync.validate import no_unknown, real
 from armsync.schedules import AlwaysOn, Schedule, schedule_from_table
 from armsync.engine import ERROR_NORMS, SOLVERS, SolverOptions
+from armsync.engine.options import MAX_EVENT_LOG
 
 __all__ = [
     "AGENT_KEYS", "CONTROL_KEYS", "DEFAULT_DAMPING", "DEFAULT_EPS", "DESIGN_KEYS",
@@ -33,11 +35,12 @@ TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "sche
             "control", "solver", "simulation", "output", "design"}
 AGENT_KEYS = {"robot", "q0", "dq0"}
 GRAPH_KEYS = {"edges", "adjacency", "laplacian"}
-DESIRED_KEYS = {"x", "params"}
+DESIRED_KEYS = {"kind", "x", "params", "S", "C", "w0", "t0"}
+DESIRED_KINDS = ("expressions", "exosystem")
 CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "damping",
                 "sliding"}
 SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshold",
-               "speed_limit", "desired_limit", "dt_min", "error_norm"}
+               "speed_limit", "desired_limit", "dt_min", "error_norm", "event_log"}
 SIMULATION_KEYS = {"t0", "t1"}
 OUTPUT_KEYS = {"save_dt", "settle_time", "csv", "save"}
 DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
@@ -193,8 +196,17 @@ def parse_graph(data, n_agents) -> Digraph:
         raise ScenarioError(str(exc)) from exc
 
 
-def parse_desired(data, arm) -> Trajectory:
+def parse_desired(data, arm):
+    """A :class:`armsync.desired.Trajectory` (``kind = "expressions"``, the default: one
+    expression in t per coordinate) or an :class:`armsync.exosystem.Exosystem`."""
     d = read_table(data, "desired", "desired", DESIRED_KEYS)
+    kind = d.get("kind", "expressions")
+    if kind not in DESIRED_KINDS:
+        raise ScenarioError(f"desired.kind = {kind!r}: expected one of {', '.join(DESIRED_KINDS)}")
+    own = {"expressions": {"kind", "x", "params"}, "exosystem": {"kind", "S", "C", "w0", "t0"}}
+    no_unknown(d, "desired", own[kind], error=ScenarioError)
+    if kind == "exosystem":
+        return _exosystem(d, arm)
     exprs = d.get("x")
     if not isinstance(exprs, list) or not all(isinstance(s, str) for s in exprs):
         raise ScenarioError(f"desired.x = {exprs!r}: expected a list of expression strings")
@@ -208,6 +220,31 @@ def parse_desired(data, arm) -> Trajectory:
         raise ScenarioError(f"desired.params = {params!r}: expected a table of numbers")
     values = {k: read_number(params, k, "desired.params") for k in params}
     return Trajectory.from_expressions(exprs, params=values or None, field="desired.x")
+
+
+def _exosystem(d, arm) -> Exosystem:
+    for key in ("S", "C", "w0"):
+        if key not in d:
+            raise ScenarioError(f"desired.{key}: missing; kind = 'exosystem' needs S, C and w0")
+    w0 = d["w0"]
+    if not isinstance(w0, list) or not w0:
+        raise ScenarioError(f"desired.w0 = {w0!r}: expected a non-empty list of numbers")
+    k = len(w0)
+    if not isinstance(d["S"], list) or len(d["S"]) != k:
+        raise ScenarioError(f"desired.S = {d['S']!r}: expected {k} rows of {k} numbers (w0 "
+                            f"has {k} entries)")
+    S = np.stack([read_vector(r, f"desired.S[{i + 1}]", k) for i, r in enumerate(d["S"])])
+    C = d["C"]
+    if not isinstance(C, list) or len(C) != arm.task_dim:
+        raise ScenarioError(f"desired.C = {C!r}: expected {arm.task_dim} rows (the task "
+                            f"space {arm.task_name!r}), each of {k} numbers")
+    rows = np.stack([read_vector(r, f"desired.C[{i + 1}]", k) for i, r in enumerate(C)])
+    w0 = read_vector(w0, "desired.w0", k)
+    t0 = read_number(d, "t0", "desired", default=0.0)
+    try:
+        return Exosystem.build(S, rows, w0, t0, field="desired")
+    except ArmsyncError as exc:
+        raise ScenarioError(str(exc)) from exc
 
 
 def control_fields(data, graph: Digraph) -> dict:
@@ -277,7 +314,7 @@ def control_fields(data, graph: Digraph) -> dict:
 
 def parse_schedule(data, law: str) -> Schedule:
     if "schedule" not in data:
-        if law == "continuous":
+        if law != "intermittent":
             return AlwaysOn()
         raise ScenarioError("schedule: missing; the intermittent law needs a work/rest schedule")
     spec = data["schedule"]
@@ -310,6 +347,12 @@ def parse_solver(data, inverse: str) -> SolverOptions:
             raise ScenarioError(f"solver.max_steps = {ms!r}: expected a positive integer "
                                 f"below 2**31")
         kwargs["max_steps"] = ms
+    if "event_log" in s:
+        size = s["event_log"]
+        if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= MAX_EVENT_LOG:
+            raise ScenarioError(f"solver.event_log = {size!r}: expected an integer in "
+                                f"1..{MAX_EVENT_LOG}")
+        kwargs["event_log"] = size
     kwargs["speed_limit"] = read_number(s, "speed_limit", "solver", default=defaults.speed_limit,
                                         gt=0)
     kwargs["desired_limit"] = read_number(s, "desired_limit", "solver",

@@ -1,0 +1,203 @@
+"""A link: when a sender transmits on its channels, and what the network does to a message.
+
+**When to send** (``rule``), for one sender broadcasting to its receivers:
+
+- ``continuous``: streams all the time; receivers use the exact value (law (28));
+- ``schedule``: streams in the schedule's work time and stops in rest time, as the paper's
+  law (9); in rest time receivers predict from the value at the end of work;
+- ``periodic``: samples at t0 + offset + k ``period``, k = 0, 1, ... (with offset 0 the
+  first is message 0 at t0, the next at t0 + period);
+- ``event``: sends when the receivers' prediction is off by more than ``threshold`` +
+  ``relative`` |x| (the sender runs the receivers' predictor; |.| the Euclidean norm of the
+  value, the position part for the leader), never sooner than ``min_interval`` after its
+  last message;
+- ``random``: intervals drawn uniformly in [``min_interval``, ``max_interval``] (seeded).
+
+Every rule but the two streams keeps a minimum time between messages (``period`` or
+``min_interval`` > 0), so no run can chatter (Zeno).
+
+**What the network does**, per receiver and message: a delay, ``delay`` or uniform in
+[``delay``, ``delay_max``]; a Bernoulli loss with probability ``loss``; the messages listed
+in ``drop`` lost (by receiver and message number); the payload rounded to multiples of
+``quantum``. Message 0 is the value at t0, which every receiver has at t0 (never lost); a
+sender numbers its later messages 1, 2, ... A message sent at t_s arrives at t_s + delay and
+is used from then on, with its time stamp t_s (an extrapolating predictor makes up for the
+delay). A channel holds one message in flight, so the delay must not exceed the minimum
+time between messages. Random draws come from a counter-based generator (the seed, the
+receiver and the message number), so the same seed gives the same run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armsync.communication.predictors import PREDICTORS
+from armsync.errors import ScenarioError
+from armsync.validate import is_integral, no_unknown, real
+
+RULES = ("continuous", "schedule", "periodic", "event", "random")
+STREAMS = ("continuous", "schedule")
+LINK_KEYS = frozenset({"send", "predictor", "period", "offset", "threshold", "relative",
+                       "min_interval", "max_interval", "delay", "delay_max", "loss", "drop",
+                       "quantum", "seed"})
+# Two instants closer than this are one (the event location is good to ~1e-10 s).
+TIME_TOL = 1e-9
+
+
+class Link(eqx.Module):
+    """The rule, predictor and network of one group of channels (module docstring)."""
+
+    rule: str = eqx.field(static=True)
+    predictor: str = eqx.field(static=True)
+    period: jnp.ndarray
+    offset: jnp.ndarray
+    threshold: jnp.ndarray
+    relative: jnp.ndarray
+    min_interval: jnp.ndarray
+    max_interval: jnp.ndarray
+    delay: jnp.ndarray
+    delay_max: jnp.ndarray
+    loss: jnp.ndarray
+    drop: jnp.ndarray          # (K, 2) int: (receiver index, message number) lost
+    quantum: jnp.ndarray
+    key: jnp.ndarray           # uint32 (2,), from the seed
+
+    @property
+    def streams(self) -> bool:
+        return self.rule in STREAMS
+
+    def draw(self, stream: int, who, number):
+        """Uniform [0, 1) numbers for (``who``, ``number``) pairs, reproducible per seed."""
+        base = jax.random.fold_in(self.key, stream)
+
+        def one(w, k):
+            return jax.random.uniform(jax.random.fold_in(jax.random.fold_in(base, w), k))
+
+        return jax.vmap(one)(jnp.asarray(who, jnp.int32), jnp.asarray(number, jnp.int32))
+
+    def next_after(self, t, sender, count):
+        """The next send instant of a periodic or random sender after a message at t."""
+        if self.rule == "periodic":
+            return t + self.period
+        u = self.draw(3, sender, count)
+        return t + self.min_interval + (self.max_interval - self.min_interval) * u
+
+    def quantise(self, payload):
+        return jnp.where(self.quantum > 0, self.quantum * jnp.round(payload / jnp.where(
+            self.quantum > 0, self.quantum, 1.0)), payload)
+
+    def lost(self, receiver, number):
+        """(C_r,) bool: is message ``number`` to each ``receiver`` lost?"""
+        listed = jnp.any((self.drop[:, 0][None, :] == receiver[:, None])
+                         & (self.drop[:, 1][None, :] == number[:, None]), axis=1)
+        return listed | (self.draw(1, receiver, number) < self.loss)
+
+    def delays(self, receiver, number):
+        return self.delay + (self.delay_max - self.delay) * self.draw(2, receiver, number)
+
+    @classmethod
+    def from_table(cls, table, field: str, *, n_receivers: int, receiver_names,
+                   predictors=PREDICTORS, t_span=None) -> Link:
+        """A link from its TOML table (``[control.leader]`` or ``[control.neighbours]``),
+        validated, every message naming the field. ``receiver_names`` turns a ``drop``
+        entry's receiver (as the user writes it) into a receiver index."""
+        if table is None:
+            table = {}
+        if not isinstance(table, Mapping):
+            raise ScenarioError(f"{field} = {table!r}: expected a table")
+        no_unknown(table, field, LINK_KEYS, error=ScenarioError)
+        rule = table.get("send", "continuous")
+        if rule not in RULES:
+            raise ScenarioError(f"{field}.send = {rule!r}: expected one of {', '.join(RULES)}")
+        predictor = table.get("predictor", "hold")
+        if predictor not in predictors:
+            raise ScenarioError(f"{field}.predictor = {predictor!r}: expected one of "
+                                f"{', '.join(predictors)}")
+
+        def number(key, default=0.0, **bounds):
+            if key not in table:
+                return float(default)
+            return real(table[key], f"{field}.{key}", error=ScenarioError, **bounds)
+
+        needs = {"periodic": ("period",), "event": ("threshold",),
+                 "random": ("min_interval", "max_interval")}.get(rule, ())
+        for key in needs:
+            if key not in table:
+                raise ScenarioError(f"{field}.{key}: missing; send = {rule!r} needs it")
+        allowed = {"continuous": set(), "schedule": set(), "periodic": {"period", "offset"},
+                   "event": {"threshold", "relative", "min_interval"},
+                   "random": {"min_interval", "max_interval"}}[rule]
+        for key in ("period", "offset", "threshold", "relative", "min_interval",
+                    "max_interval"):
+            if key in table and key not in allowed:
+                raise ScenarioError(f"{field}.{key}: does not apply to send = {rule!r}")
+        period = number("period", 1.0, gt=0)
+        offset = number("offset", 0.0, ge=0)
+        threshold = number("threshold", 0.0, ge=0)
+        relative = number("relative", 0.0, ge=0)
+        # 1 ms, the reference stream's period, unless given: the least time between events.
+        min_interval = number("min_interval", 1e-3, gt=0)
+        max_interval = number("max_interval", min_interval, gt=0)
+        if rule == "random" and not max_interval >= min_interval:
+            raise ScenarioError(f"{field}.max_interval = {max_interval:g}: expected >= "
+                                f"min_interval = {min_interval:g}")
+        delay = number("delay", 0.0, ge=0)
+        delay_max = number("delay_max", delay, ge=0)
+        if delay_max < delay:
+            raise ScenarioError(f"{field}.delay_max = {delay_max:g}: expected >= delay = "
+                                f"{delay:g}")
+        loss = number("loss", 0.0, ge=0, le=1)
+        quantum = number("quantum", 0.0, ge=0)
+        drop = _drops(table.get("drop", []), f"{field}.drop", receiver_names)
+        if rule in STREAMS and (delay_max > 0 or loss > 0 or len(drop) or quantum > 0):
+            raise ScenarioError(f"{field}: send = {rule!r} streams the exact value; delay, "
+                                "loss, drop and quantum apply to messages (send = 'periodic' "
+                                "with period = 0.001 is the 1 kHz stream as messages)")
+        spacing = period if rule == "periodic" else min_interval
+        if rule not in STREAMS and delay_max > spacing + TIME_TOL:
+            raise ScenarioError(f"{field}.delay = {delay_max:g} s: longer than the least time "
+                                f"between messages ({spacing:g} s); a channel holds one "
+                                "message in flight")
+        if t_span is not None and delay_max >= t_span[1] - t_span[0]:
+            raise ScenarioError(f"{field}.delay = {delay_max:g} s: not shorter than the "
+                                f"horizon ({t_span[1] - t_span[0]:g} s)")
+        seed = table.get("seed", 0)
+        if not is_integral(seed) or not 0 <= seed < 2**32:
+            raise ScenarioError(f"{field}.seed = {seed!r}: expected an integer in 0..2**32-1")
+        as_array = jnp.asarray
+        return cls(rule=rule, predictor=predictor, period=as_array(period),
+                   offset=as_array(offset), threshold=as_array(threshold),
+                   relative=as_array(relative), min_interval=as_array(min_interval),
+                   max_interval=as_array(max_interval), delay=as_array(delay),
+                   delay_max=as_array(delay_max), loss=as_array(loss),
+                   drop=jnp.asarray(drop, jnp.int32).reshape(-1, 2),
+                   quantum=as_array(quantum), key=jax.random.PRNGKey(int(seed)))
+
+
+def _drops(value, field: str, receiver_names) -> np.ndarray:
+    """``drop = [[receiver..., number], ...]`` -> (K, 2) (receiver index, message number)."""
+    if not isinstance(value, list):
+        raise ScenarioError(f"{field} = {value!r}: expected a list of [receiver, message] "
+                            "entries")
+    rows = []
+    for k, entry in enumerate(value, start=1):
+        if (not isinstance(entry, list) or len(entry) < 2
+                or not all(is_integral(v) for v in entry)):
+            raise ScenarioError(f"{field}[{k}] = {entry!r}: expected integers [receiver, "
+                                "message number] (neighbours: [sender, receiver, number])")
+        *who, index = entry
+        receiver = receiver_names.get(tuple(int(w) for w in who))
+        if receiver is None:
+            raise ScenarioError(f"{field}[{k}] = {entry!r}: no channel "
+                                f"{'->'.join(str(w) for w in who)}; expected one of "
+                                f"{', '.join('->'.join(map(str, n)) for n in receiver_names)}")
+        if index < 1:
+            raise ScenarioError(f"{field}[{k}] = {entry!r}: message numbers start at 1 "
+                                "(message 0, the value at t0, is never lost)")
+        rows.append((receiver, int(index)))
+    return np.asarray(rows, dtype=np.int64).reshape(-1, 2)

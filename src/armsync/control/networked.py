@@ -1,0 +1,292 @@
+"""Pinning control over a real network: what each agent has of x_d and of its neighbours'
+s_j comes through channels (``[control] law = "networked"``).
+
+Two banks of channels (:mod:`armsync.communication.bank`): the leader sends x_d (and what
+the receivers' predictor needs) to every agent, since every agent's s_i needs it (eq. (6));
+every agent j sends s_j to its out-neighbours. Each bank has its own rule, predictor, delay,
+loss and quantisation (``[control.leader]``, ``[control.neighbours]``,
+:mod:`armsync.communication.links`). Agent i uses, at time t,
+
+    x^_d,i, x^_d,i'      its prediction of x_d from the leader's last message,
+    s_i = J_i^{-1} (x_i' - x^_d,i' + lambda (x_i - x^_d,i))                   eq. (6)
+    coupling_i = c sum_j a_ij (s^_ij - s_i)                                   eq. (8)
+    u_i = -k_i s_i - lambda J_i^T (x_i - x^_d,i)      (pinned agents)         eq. (9)
+
+with s^_ij what i has of s_j. A stream (``send = "continuous"``, or ``"schedule"`` in work
+time) gives the exact value. ``rest`` says what the law does in the schedule's rest time:
+``"off"``, the paper's (no torque, eq. (12)), or ``"on"``: control goes on with the
+predicted values (intermittent communication, continuous control).
+
+So ``send = "continuous"`` on both banks is law (28), and ``send = "schedule"`` with
+``rest = "off"`` under the paper's schedule is law (9).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from armsync.communication import predictors
+from armsync.communication.bank import DELIVERED, IN_FLIGHT, LOST, Bank, pack, size_of, unpack
+from armsync.communication.links import Link
+from armsync.communication.log import DEFAULT_RATE, CommunicationLog, network_channels
+from armsync.control.base import register_law
+from armsync.control.pinning import PinningControl
+from armsync.errors import ScenarioError
+from armsync.validate import real
+
+REST_MODES = ("off", "on")
+TABLE_KEYS = frozenset({"leader", "neighbours", "rest", "rate"})
+BANKS = ("leader", "neighbours")
+
+
+@register_law
+class NetworkedControl(PinningControl):
+    """Law (9)/(28) with x_d and s_j received over channels (module docstring).
+
+    Attributes (beyond :class:`PinningControl`'s):
+        leader, neighbours: the two banks of channels.
+        rest: ``"off"`` or ``"on"``.
+        rate: the reference stream [messages/s] that traffic is measured against.
+        exosystem: the leader's exosystem (:class:`armsync.exosystem.Exosystem`) when the
+            leader's predictor is ``"model"`` (it sends w), else None.
+    """
+
+    leader: Bank = None
+    neighbours: Bank = None
+    rest: str = eqx.field(static=True, default="off")
+    rate: float = eqx.field(static=True, default=DEFAULT_RATE)
+    exosystem: object = None
+
+    kind: ClassVar[str] = "networked"
+    TRIGGERED: ClassVar[bool] = True
+    TABLE_KEYS: ClassVar[frozenset] = TABLE_KEYS
+    VARIABLE: ClassVar[dict] = {
+        **PinningControl.VARIABLE,
+        **{f"{bank}.link.{name}": "shared" for bank in BANKS
+           for name in ("period", "threshold", "relative", "min_interval", "loss", "delay",
+                        "delay_max", "quantum")}}
+
+    @classmethod
+    def from_spec(cls, spec, options: Mapping, field: str = "control", context=None):
+        if context is None:
+            raise ScenarioError(f"{field}.law = 'networked' needs the scenario's network")
+        base = PinningControl.from_spec(spec, options, field)
+        rest = options.get("rest", "off")
+        if rest not in REST_MODES:
+            raise ScenarioError(f"{field}.rest = {rest!r}: expected one of "
+                                f"{', '.join(REST_MODES)}")
+        rate = real(options.get("rate", DEFAULT_RATE), f"{field}.rate", error=ScenarioError,
+                    gt=0)
+        coupling = context.coupling
+        n, m, d = coupling.n_agents, context.task_dim, context.n_dof
+        lead = Link.from_table(options.get("leader"), f"{field}.leader", n_receivers=n,
+                               receiver_names={(i + 1,): i for i in range(n)},
+                               t_span=context.t_span)
+        edges = list(zip(np.asarray(coupling.senders).tolist(),
+                         np.asarray(coupling.receivers).tolist(), strict=True))
+        hear = Link.from_table(options.get("neighbours"), f"{field}.neighbours",
+                               n_receivers=len(edges), predictors=("hold",),
+                               receiver_names={(j + 1, i + 1): e
+                                               for e, (j, i) in enumerate(edges)},
+                               t_span=context.t_span)
+        exo = None
+        if lead.predictor == "model":
+            exo = context.desired
+            if not hasattr(exo, "S"):
+                raise ScenarioError(f"{field}.leader.predictor = 'model' runs the leader's "
+                                    "exosystem: it needs [desired] kind = 'exosystem'")
+        size = predictors.payload_size(lead.predictor, m, exo.state_dim if exo else 0)
+        leader = Bank(link=lead, source=jnp.zeros(n, jnp.int32), n_senders=1, dim=m,
+                      payload_size=size, S=None if exo is None else exo.S,
+                      C=None if exo is None else exo.C)
+        neighbours = Bank(link=hear, source=jnp.asarray(coupling.senders, jnp.int32),
+                          n_senders=n, dim=d, payload_size=d)
+        values = {f.name: getattr(base, f.name) for f in dataclasses.fields(PinningControl)}
+        return cls(**values, leader=leader, neighbours=neighbours, rest=rest, rate=rate,
+                   exosystem=exo)
+
+    # -- the state ------------------------------------------------------------------------
+
+    def _layout(self):
+        return ([("leader." + k, s) for k, s in self.leader.layout]
+                + [("neighbours." + k, s) for k, s in self.neighbours.layout])
+
+    def state_size(self, network) -> int:
+        return size_of(self._layout())
+
+    def _unpack(self, state):
+        lead, rest = unpack(state, self.leader.layout)
+        hear, _ = unpack(rest, self.neighbours.layout)
+        return lead, hear
+
+    def _pack(self, lead, hear):
+        return jnp.concatenate([pack(lead, self.leader.layout),
+                                pack(hear, self.neighbours.layout)])
+
+    def _leader_payload(self, inputs):
+        w = None if self.exosystem is None else self.exosystem.state(inputs.t)
+        p = predictors.payload(self.leader.link.predictor,
+                               (inputs.xd, inputs.dxd, inputs.ddxd), w)
+        return p[None, :]
+
+    # -- what the agents use --------------------------------------------------------------
+
+    def _streaming(self, bank: Bank, work):
+        """True where the bank's receivers have the exact value now."""
+        if bank.link.rule == "continuous":
+            return jnp.ones((), bool)
+        if bank.link.rule == "schedule":
+            return jnp.asarray(work) > 0
+        return jnp.zeros((), bool)
+
+    def _desired_used(self, inputs, lead):
+        """(x^_d, x^_d') of every agent, each a list of m rows of shape (N,)."""
+        xh, dxh = self.leader.received(lead, inputs.t)
+        exact = self._streaming(self.leader, inputs.work)
+        m = xh.shape[-1]
+        return ([jnp.where(exact, inputs.xd[i], xh[:, i]) for i in range(m)],
+                [jnp.where(exact, inputs.dxd[i], dxh[:, i]) for i in range(m)])
+
+    def _sliding(self, inputs, lead):
+        xd, dxd = self._desired_used(inputs, lead)
+        return self.sliding_variable(inputs.x, inputs.dx, inputs.dq, inputs.jac, xd, dxd)
+
+    def torques(self, inputs, state=None, unit=None):
+        lead, hear = self._unpack(state)
+        xd, dxd = self._desired_used(inputs, lead)
+        exact = self._streaming(self.neighbours, inputs.work)
+        heard, _ = self.neighbours.received(hear, inputs.t)  # (E, n)
+
+        def neighbour_s(s):
+            return [jnp.where(exact, s[j][self.neighbours.source], heard[:, j])
+                    for j in range(len(s))]
+
+        on = inputs.work if self.rest == "off" else jnp.ones_like(inputs.work)
+        return self.torques_from(on, inputs.x, inputs.dx, inputs.dq, inputs.jac, xd, dxd,
+                                 inputs.coupling, unit=unit, neighbour_s=neighbour_s)
+
+    def inverse_in_use(self, work, coupling, state=None):
+        on = work if self.rest == "off" else jnp.ones_like(jnp.asarray(work, float))
+        return super().inverse_in_use(on, coupling, state)
+
+    # -- the engine's hooks ---------------------------------------------------------------
+
+    def initial_state(self, inputs):
+        t = inputs.t
+        lead = self.leader.initial(t, self._leader_payload(inputs))
+        s = jnp.stack(self._sliding(inputs, lead), axis=-1)  # (N, n)
+        return self._pack(lead, self.neighbours.initial(t, s))
+
+    def state_rate(self, inputs, state):
+        lead, hear = self._unpack(state)
+        return self._pack(self.leader.rate(lead), self.neighbours.rate(hear))
+
+    def at_switch(self, inputs, state):
+        """Entering rest time, a stream stops: its receivers go on from its last value."""
+        lead, hear = self._unpack(state)
+        rest = jnp.asarray(inputs.work) <= 0
+        if self.leader.link.rule == "schedule":
+            stopped = self.leader.restart_stream(lead, inputs.t, self._leader_payload(inputs))
+            lead = {k: jnp.where(rest, stopped[k], v) for k, v in lead.items()}
+        if self.neighbours.link.rule == "schedule":
+            s = jnp.stack(self._sliding(inputs, lead), axis=-1)
+            stopped = self.neighbours.restart_stream(hear, inputs.t, s)
+            hear = {k: jnp.where(rest, stopped[k], v) for k, v in hear.items()}
+        return self._pack(lead, hear)
+
+    def trigger(self, inputs, state):
+        lead, hear = self._unpack(state)
+        s = jnp.stack(self._sliding(inputs, lead), axis=-1)
+        return jnp.maximum(self.leader.trigger(lead, inputs.t, inputs.xd[None, :]),
+                           self.neighbours.trigger(hear, inputs.t, s))
+
+    def _fire(self, inputs, state):
+        """(state after the event, the log entry): arrivals, then the leader's sends, then
+        the agents' sends with s_j from the x_d they now have."""
+        t = inputs.t
+        level = self.trigger(inputs, state)
+        lead, hear = self._unpack(state)
+        lead, lead_in = self.leader.deliver(lead, t)
+        lead, lead_out = self.leader.send(lead, t, inputs.xd[None, :],
+                                          self._leader_payload(inputs), level)
+        hear, hear_in = self.neighbours.deliver(hear, t)
+        s = jnp.stack(self._sliding(inputs, lead), axis=-1)
+        hear, hear_out = self.neighbours.send(hear, t, s, s, level)
+        entry = jnp.concatenate([lead_out, lead_in, hear_out, hear_in]).astype(float)
+        return self._pack(lead, hear), entry
+
+    def on_trigger(self, inputs, state):
+        return self._fire(inputs, state)[0]
+
+    def log_size(self, network) -> int:
+        return 2 * (self.leader.n_channels + self.neighbours.n_channels)
+
+    def log_entry(self, inputs, before, after):
+        return self._fire(inputs, before)[1]
+
+    def communication(self, run) -> CommunicationLog:
+        return communication_log(self, run)
+
+
+def communication_log(law: NetworkedControl, run) -> CommunicationLog:
+    """Counts from the law's final state (exact), messages from the event log."""
+    coupling = run.coupling
+    channels = network_channels(coupling.n_agents, coupling.senders, coupling.receivers,
+                                run.task_dim, run.n_dof, law.leader.payload_size)
+    lead, hear = law._unpack(jnp.asarray(run.final_state))
+    duration = run.t_end - run.t0
+    sent, delivered, lost, streamed = [], [], [], []
+    for bank, st in ((law.leader, lead), (law.neighbours, hear)):
+        rule = bank.link.rule
+        seconds = duration if rule == "continuous" else run.work_time if rule == "schedule" \
+            else 0.0
+        count = np.asarray(st["count"])[np.asarray(bank.source)]
+        # Message 0 (the value at t0) counts; a stream counts rate messages a second.
+        n_sent = seconds * law.rate if bank.link.streams else count + 1
+        sent.append(np.broadcast_to(n_sent, (bank.n_channels,)).astype(float))
+        delivered.append(sent[-1] if bank.link.streams
+                         else np.asarray(st["delivered"]) + 1)
+        lost.append(np.zeros(bank.n_channels) if bank.link.streams else np.asarray(st["lost"]))
+        streamed.append(np.full(bank.n_channels, seconds if bank.link.streams else 0.0))
+    messages = _messages(law, run)
+    spacing = [np.full(bank.n_channels, float(bank.link.min_interval)
+                       if bank.link.rule == "event" else np.nan)
+               for bank in (law.leader, law.neighbours)]
+    return CommunicationLog(channels=channels, rate=law.rate, duration=duration, t0=run.t0,
+                            min_interval=np.concatenate(spacing),
+                            sent=np.concatenate(sent), delivered=np.concatenate(delivered),
+                            lost=np.concatenate(lost), streamed=np.concatenate(streamed),
+                            messages=messages, complete=run.events <= len(run.event_times))
+
+
+def _messages(law: NetworkedControl, run) -> dict:
+    """The logged messages, in time order: ``channel`` (index into the log's channels),
+    ``sent`` [s], ``arrived`` [s] (NaN: lost; inf: still in flight at the end)."""
+    n_lead, n_edge = law.leader.n_channels, law.neighbours.n_channels
+    times = np.asarray(run.event_times, dtype=float)
+    log = np.asarray(run.event_log).reshape(-1, 2 * (n_lead + n_edge))[:len(times)]
+    # The entry is [leader sends, leader arrivals, neighbour sends, neighbour arrivals].
+    sends = np.concatenate([log[:, :n_lead], log[:, 2 * n_lead:2 * n_lead + n_edge]], axis=1)
+    arrivals = np.concatenate([log[:, n_lead:2 * n_lead], log[:, 2 * n_lead + n_edge:]], axis=1)
+    channel, sent, arrived = [], [], []
+    in_flight = {}
+    for k, t in enumerate(times):
+        for c in np.flatnonzero(arrivals[k] > 0):
+            if c in in_flight:
+                arrived[in_flight.pop(c)] = float(t)
+        for c in np.flatnonzero(sends[k] > 0):
+            code = int(sends[k, c])
+            channel.append(int(c))
+            sent.append(float(t))
+            arrived.append(float(t) if code == DELIVERED else np.nan if code == LOST
+                           else np.inf)
+            if code == IN_FLIGHT:
+                in_flight[c] = len(arrived) - 1
+    return dict(channel=np.asarray(channel, dtype=int), sent=np.asarray(sent),
+                arrived=np.asarray(arrived))

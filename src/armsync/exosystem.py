@@ -1,0 +1,182 @@
+"""The leader as a linear exosystem: w' = S w, x_d = C w (``[desired] kind = "exosystem"``).
+
+The trajectory is x_d(t) = C expm(S (t - t0)) w0. S must be marginally stable: every
+eigenvalue has Re <= 0 and those on the imaginary axis are semisimple, so w stays bounded
+(a sum of sinusoids and constants, plus decaying modes). A receiver that runs the same model
+(``predictor = "model"``) predicts x_d exactly from one message of w.
+
+:func:`sinusoids` writes a sum of sinusoids x_k(t) = o_k + sum_j a_kj sin(omega_j t +
+phi_kj), the paper's x_d = (2 sin(3t + 1), cos(2t + 6)) among them, as one exosystem with
+w = (1, sin omega_1 t, cos omega_1 t, ...): d/dt (sin, cos) = omega (cos, -sin).
+:func:`fit_sinusoids` finds the a_kj, phi_kj of expressions in t by least squares at given
+frequencies and refuses them when the fit is not exact.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armsync.errors import ExpressionError
+
+# A fit of x_d by sinusoids is exact when its worst residual is below this, relative to the
+# largest sample (float64 least squares on a well-conditioned basis reaches ~1e-14).
+FIT_RTOL = 1e-9
+# Eigenvalues with |Re| below this count as on the imaginary axis; an eigenvector basis
+# with a condition number above MAX_CONDITION marks a Jordan block (not semisimple).
+AXIS_TOL = 1e-9
+MAX_CONDITION = 1e8
+
+
+class Exosystem(eqx.Module):
+    """x_d(t) = C expm(S (t - t0)) w0, with the interface of
+    :class:`armsync.desired.Trajectory` (``position``, ``evaluate``, ``check_finite``, no
+    named parameters)."""
+
+    S: jnp.ndarray
+    C: jnp.ndarray
+    w0: jnp.ndarray
+    t0: jnp.ndarray
+    params: jnp.ndarray
+    param_names: tuple = eqx.field(static=True, default=())
+    expressions: tuple | None = eqx.field(static=True, default=None)
+
+    @classmethod
+    def build(cls, S, C, w0, t0: float = 0.0, field: str = "desired") -> Exosystem:
+        """Validated: S (k, k) marginally stable, C (m, k), w0 (k,), all finite."""
+        S = np.asarray(S, dtype=float)
+        C = np.asarray(C, dtype=float)
+        w0 = np.asarray(w0, dtype=float)
+        if S.ndim != 2 or S.shape[0] != S.shape[1] or S.shape[0] < 1:
+            raise ExpressionError(f"{field}.S has shape {S.shape}: expected a square matrix")
+        k = S.shape[0]
+        if C.ndim != 2 or C.shape[1] != k:
+            raise ExpressionError(f"{field}.C has shape {C.shape}: expected (m, {k}), one row "
+                                  "per task coordinate")
+        if w0.shape != (k,):
+            raise ExpressionError(f"{field}.w0 has shape {w0.shape}: expected ({k},)")
+        for name, a in (("S", S), ("C", C), ("w0", w0)):
+            if not np.all(np.isfinite(a)):
+                raise ExpressionError(f"{field}.{name} has non-finite entries")
+        check_marginally_stable(S, f"{field}.S")
+        return cls(S=jnp.asarray(S), C=jnp.asarray(C), w0=jnp.asarray(w0),
+                   t0=jnp.asarray(float(t0)), params=jnp.zeros(0))
+
+    @property
+    def dim(self) -> int:
+        return int(self.C.shape[0])
+
+    @property
+    def state_dim(self) -> int:
+        return int(self.S.shape[0])
+
+    def state(self, t) -> jax.Array:
+        """w(t) = expm(S (t - t0)) w0."""
+        t = jnp.asarray(t, dtype=jnp.float64)
+        return jax.scipy.linalg.expm(self.S * (t - self.t0)) @ self.w0
+
+    def position(self, t) -> jax.Array:
+        return self.C @ self.state(t)
+
+    def evaluate(self, t):
+        """(x_d, x_d', x_d'') = (C w, C S w, C S^2 w) at t."""
+        w = self.state(t)
+        sw = self.S @ w
+        return self.C @ w, self.C @ sw, self.C @ (self.S @ sw)
+
+    def check_finite(self, t0: float, t1: float, *, n: int = 201, field: str = "desired"):
+        """x_d of a marginally stable exosystem is bounded: nothing to find."""
+
+
+def check_marginally_stable(S: np.ndarray, field: str) -> None:
+    """Refuse an S with an eigenvalue of positive real part, or a Jordan block on the
+    imaginary axis (w would grow like a polynomial in t)."""
+    eig, vectors = np.linalg.eig(S)
+    worst = eig[np.argmax(eig.real)]
+    if worst.real > AXIS_TOL:
+        raise ExpressionError(f"{field} has the eigenvalue {worst:.6g} with Re > 0: the "
+                              "exosystem is not marginally stable (x_d would grow without "
+                              "bound)")
+    on_axis = np.abs(eig.real) <= AXIS_TOL
+    if np.any(on_axis) and np.linalg.cond(vectors[:, on_axis]) > MAX_CONDITION:
+        lam = eig[on_axis][0]
+        raise ExpressionError(f"{field} has a repeated eigenvalue {lam:.6g} on the imaginary "
+                              "axis without a full set of eigenvectors (a Jordan block): the "
+                              "exosystem is not marginally stable (x_d would grow like a "
+                              "polynomial in t)")
+
+
+def sinusoids(omegas, amplitudes, phases, offsets, t0: float = 0.0) -> Exosystem:
+    """The exosystem of x_k(t) = offsets[k] + sum_j amplitudes[k, j] sin(omegas[j] t +
+    phases[k, j]): w = (1, sin omega_1 t, cos omega_1 t, ...)."""
+    omegas = np.asarray(omegas, dtype=float).reshape(-1)
+    amplitudes = np.atleast_2d(np.asarray(amplitudes, dtype=float))
+    phases = np.atleast_2d(np.asarray(phases, dtype=float))
+    offsets = np.asarray(offsets, dtype=float).reshape(-1)
+    m, n_freq = amplitudes.shape
+    if n_freq != omegas.size or phases.shape != amplitudes.shape or offsets.size != m:
+        raise ExpressionError("sinusoids: amplitudes and phases must be (m, len(omegas)) and "
+                              "offsets (m,)")
+    if np.any(omegas <= 0) or len(set(omegas.tolist())) != omegas.size:
+        raise ExpressionError(f"sinusoids: omegas = {omegas.tolist()}: expected distinct "
+                              "frequencies > 0")
+    k = 1 + 2 * n_freq
+    S = np.zeros((k, k))
+    C = np.zeros((m, k))
+    w0 = np.zeros(k)
+    C[:, 0], w0[0] = offsets, 1.0
+    for j, omega in enumerate(omegas):
+        a = 1 + 2 * j
+        S[a, a + 1], S[a + 1, a] = omega, -omega
+        # a sin(w t + p) = a cos p sin(w t) + a sin p cos(w t)
+        C[:, a] = amplitudes[:, j] * np.cos(phases[:, j])
+        C[:, a + 1] = amplitudes[:, j] * np.sin(phases[:, j])
+        w0[a], w0[a + 1] = math.sin(omega * t0), math.cos(omega * t0)
+    return Exosystem.build(S, C, w0, t0)
+
+
+def fit_sinusoids(trajectory, omegas, *, t0: float = 0.0, span: float | None = None,
+                  samples: int = 4001):
+    """(offsets, amplitudes, phases) of ``trajectory`` (anything with ``position``) as a sum
+    of sinusoids at ``omegas``, by least squares on ``samples`` instants over ``span``
+    seconds (default: four periods of the slowest frequency). Raises ExpressionError when
+    the worst residual exceeds :data:`FIT_RTOL` of the largest value: the expressions are
+    not such a sum."""
+    omegas = np.asarray(omegas, dtype=float).reshape(-1)
+    if omegas.size == 0 or np.any(omegas <= 0):
+        raise ExpressionError(f"omegas = {omegas.tolist()}: expected frequencies > 0 [rad/s]")
+    span = float(span or 4 * 2 * math.pi / omegas.min())
+    ts = np.linspace(t0, t0 + span, samples)
+    values = np.asarray(jax.vmap(trajectory.position)(jnp.asarray(ts)))  # (T, m)
+    basis = [np.ones_like(ts)]
+    for omega in omegas:
+        basis += [np.sin(omega * ts), np.cos(omega * ts)]
+    A = np.stack(basis, axis=1)
+    coef, *_ = np.linalg.lstsq(A, values, rcond=None)
+    residual = np.max(np.abs(A @ coef - values))
+    scale = max(np.max(np.abs(values)), 1.0)
+    if residual > FIT_RTOL * scale:
+        raise ExpressionError(f"x_d is not a sum of sinusoids at omegas = {omegas.tolist()} "
+                              f"rad/s: the best fit is off by {residual:.3g} (allowed "
+                              f"{FIT_RTOL * scale:.3g}); give the frequencies it contains")
+    # Round-off of the fit (~1e-16 of the scale) written as exact zeros, for a readable table.
+    coef = np.where(np.abs(coef) < 1e3 * np.finfo(float).eps * scale, 0.0, coef)
+    offsets = coef[0]
+    s, c = coef[1::2].T, coef[2::2].T  # (m, F): a cos p, a sin p
+    return offsets, np.hypot(s, c), np.arctan2(c, s)
+
+
+def toml_table(exo: Exosystem) -> str:
+    """The ``[desired]`` table of ``exo`` in TOML."""
+    def row(v):
+        return "[" + ", ".join(repr(float(x)) for x in np.asarray(v)) + "]"
+
+    lines = ["[desired]", 'kind = "exosystem"',
+             "S = [" + ", ".join(row(r) for r in np.asarray(exo.S)) + "]",
+             "C = [" + ", ".join(row(r) for r in np.asarray(exo.C)) + "]",
+             f"w0 = {row(exo.w0)}", f"t0 = {float(exo.t0)!r}"]
+    return "\n".join(lines) + "\n"

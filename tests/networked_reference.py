@@ -1,0 +1,212 @@
+"""An independent implementation of the networked law's hybrid system, for cross-checks.
+
+Written from the semantics in docs/communication.md (what is sent, when it arrives, what a
+receiver uses), sharing no code with armsync: planar two-link arms with the dynamics of
+:mod:`paper_reference`, a dense adjacency matrix, per-channel Python objects, and
+scipy's DOP853 between events with every send and arrival a terminal event of its own
+(located by scipy's root finder on the dense output).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from paper_reference import PaperNetwork
+from scipy.integrate import solve_ivp
+
+# An event function within this of 0 at a located event counts as reached (scipy locates
+# the root to ~4 ulp in t; a simultaneous one from the same clock is within round-off).
+REACHED = 1e-9
+
+
+class Link:
+    """One bank's rule: ``rule`` "continuous", "periodic" or "event", ``predictor`` "hold"
+    or "first-order", and the network: a constant ``delay`` and ``drop`` a set of
+    (receiver, message number) lost."""
+
+    def __init__(self, rule="continuous", predictor="hold", period=None, threshold=0.0,
+                 relative=0.0, min_interval=1e-3, delay=0.0, drop=()):
+        self.rule, self.predictor, self.period = rule, predictor, period
+        self.threshold, self.relative, self.min_interval = threshold, relative, min_interval
+        self.delay, self.drop = delay, set(drop)
+
+
+def predict(predictor, payload, stamp, t, dim):
+    x = payload[:dim]
+    if predictor == "hold":
+        return x, np.zeros(dim)
+    v = payload[dim:2 * dim]
+    return x + v * (t - stamp), v
+
+
+class Reference:
+    """N arms, adjacency ``adjacency[i, j]`` = a_ij (j -> i), law "networked" with rest on."""
+
+    def __init__(self, robots, adjacency, *, k, pinned, lam, c, xd, dxd, leader: Link,
+                 neighbours: Link):
+        self.arms = PaperNetwork(robots, np.zeros((len(robots),) * 2), k=k, pinned=pinned,
+                                 lam=lam, c=c, xd=xd, dxd=dxd)
+        self.A = np.asarray(adjacency, dtype=float)
+        self.n = len(robots)
+        self.k, self.pinned = np.asarray(k, float), np.asarray(pinned, float)
+        self.lam, self.c = lam, c
+        self.xd, self.dxd = xd, dxd
+        self.leader, self.neighbours = leader, neighbours
+        self.edges = [(j, i) for i in range(self.n) for j in range(self.n) if self.A[i, j]]
+
+    # -- what the agents use ---------------------------------------------------------------
+    def desired_used(self, t):
+        """(N, 2) x^_d,i and x^_d,i' of every agent."""
+        if self.leader.rule == "continuous":
+            return np.tile(self.xd(t), (self.n, 1)), np.tile(self.dxd(t), (self.n, 1))
+        pairs = [predict(self.leader.predictor, p, ts, t, 2) for p, ts in self.heard_lead]
+        return np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+
+    def sliding(self, t, y):
+        q = y[:2 * self.n].reshape(self.n, 2)
+        dq = y[2 * self.n:4 * self.n].reshape(self.n, 2)
+        x, jac = self.arms.kinematics(q)
+        xh, dxh = self.desired_used(t)
+        e = x - xh
+        de = np.einsum("nij,nj->ni", jac, dq) - dxh
+        return np.linalg.solve(jac, (de + self.lam * e)[..., None])[..., 0], x, jac, e, q, dq
+
+    def rhs(self, t, y):
+        s, x, jac, e, q, dq = self.sliding(t, y)
+        heard = {}
+        for (j, i) in self.edges:
+            heard[(j, i)] = s[j] if self.neighbours.rule == "continuous" else \
+                self.heard_edge[(j, i)][0]
+        coupling = np.zeros((self.n, 2))
+        for (j, i) in self.edges:
+            coupling[i] += self.A[i, j] * (heard[(j, i)] - s[i])
+        coupling *= self.c
+        u = self.pinned[:, None] * (-self.k[:, None] * s
+                                    - self.lam * np.einsum("nji,nj->ni", jac, e))
+        th1, th2, th3 = self.arms.th.T
+        c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
+        mass = np.empty((self.n, 2, 2))
+        mass[:, 0, 0] = th1 + 2 * th2 * c2
+        mass[:, 0, 1] = mass[:, 1, 0] = th3 + th2 * c2
+        mass[:, 1, 1] = th3
+        cdq = np.stack([-th2 * s2 * (2 * dq[:, 0] * dq[:, 1] + dq[:, 1] ** 2),
+                        th2 * s2 * dq[:, 0] ** 2], axis=1)
+        ddq = np.linalg.solve(mass, (coupling + u - cdq)[..., None])[..., 0]
+        return np.concatenate([dq.ravel(), ddq.ravel()])
+
+    # -- the channels ----------------------------------------------------------------------
+    def leader_payload(self, t):
+        if self.leader.predictor == "hold":
+            return self.xd(t).copy()
+        return np.concatenate([self.xd(t), self.dxd(t)])
+
+    def send_functions(self):
+        """[(name, g(t, y))]: each send or arrival's event function, now."""
+        out = []
+        lead, nb = self.leader, self.neighbours
+        if lead.rule == "periodic":
+            out.append(("leader", lambda t, y: t - self.lead_next))
+        elif lead.rule == "event":
+            def g(t, y):
+                guess = predict(lead.predictor, self.lead_sent[0], self.lead_sent[1], t, 2)[0]
+                err = np.linalg.norm(self.xd(t) - guess)
+                return min(err - lead.threshold - lead.relative * np.linalg.norm(self.xd(t)),
+                           t - self.lead_sent[1] - lead.min_interval)
+            out.append(("leader", g))
+        for i, flight in enumerate(self.flight_lead):
+            if flight is not None:
+                out.append((("arrive-leader", i), lambda t, y, ta=flight[2]: t - ta))
+        for j in range(self.n):
+            if nb.rule == "periodic":
+                out.append((("nb", j), lambda t, y, j=j: t - self.nb_next[j]))
+            elif nb.rule == "event":
+                def g(t, y, j=j):
+                    s = self.sliding(t, y)[0][j]
+                    return min(np.linalg.norm(s - self.nb_sent[j][0]) - nb.threshold
+                               - nb.relative * np.linalg.norm(s),
+                               t - self.nb_sent[j][1] - nb.min_interval)
+                out.append((("nb", j), g))
+        for edge, flight in self.flight_edge.items():
+            if flight is not None:
+                out.append((("arrive-nb", edge), lambda t, y, ta=flight[2]: t - ta))
+        return out
+
+    def run(self, q0, dq0, t0, t1):
+        """(final q, messages: list of (channel name, send time, arrival time or None))."""
+        self.lead_sent = (self.leader_payload(t0), t0)
+        self.lead_count, self.lead_next = 0, t0 + (self.leader.period or 0.0)
+        self.heard_lead = [self.lead_sent] * self.n
+        self.flight_lead = [None] * self.n
+        y = np.concatenate([np.ravel(q0), np.ravel(dq0)])
+        s0 = self.sliding(t0, y)[0]
+        self.nb_sent = [(s0[j].copy(), t0) for j in range(self.n)]
+        self.nb_count = [0] * self.n
+        self.nb_next = [t0 + (self.neighbours.period or 0.0)] * self.n
+        self.heard_edge = {(j, i): (s0[j].copy(), t0) for (j, i) in self.edges}
+        self.flight_edge = {edge: None for edge in self.edges}
+        self.messages = []
+        t = t0
+        while True:
+            named = self.send_functions()
+            events = []
+            for _, g in named:
+                def ev(t, y, g=g):
+                    return g(t, y)
+                ev.terminal, ev.direction = True, 1.0
+                events.append(ev)
+            sol = solve_ivp(self.rhs, (t, t1), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                            events=events or None)
+            t, y = sol.t[-1], sol.y[:, -1]
+            if sol.status != 1:
+                return y[:2 * self.n].reshape(self.n, 2), self.messages
+            self.apply(t, y)
+
+    def apply(self, t, y):
+        """Arrivals, then the leader's sends, then the agents' (with s from the new x^_d)."""
+        for i, flight in enumerate(self.flight_lead):
+            if flight is not None and t - flight[2] >= -REACHED:
+                self.heard_lead[i] = (flight[0], flight[1])
+                self.flight_lead[i] = None
+        for edge, flight in self.flight_edge.items():
+            if flight is not None and t - flight[2] >= -REACHED:
+                self.heard_edge[edge] = (flight[0], flight[1])
+                self.flight_edge[edge] = None
+        funcs = dict(self.send_functions())
+        if "leader" in funcs and funcs["leader"](t, y) >= -REACHED:
+            self.lead_count += 1
+            payload = self.leader_payload(t)
+            self.lead_sent = (payload, t)
+            self.lead_next = self.lead_next + (self.leader.period or 0.0)
+            for i in range(self.n):
+                self.deliver("leader", i, payload, t, self.lead_count, self.leader)
+        funcs = dict(self.send_functions())
+        s = self.sliding(t, y)[0]
+        for j in range(self.n):
+            if ("nb", j) in funcs and funcs[("nb", j)](t, y) >= -REACHED:
+                self.nb_count[j] += 1
+                self.nb_sent[j] = (s[j].copy(), t)
+                self.nb_next[j] = self.nb_next[j] + (self.neighbours.period or 0.0)
+                for edge in self.edges:
+                    if edge[0] == j:
+                        self.deliver("nb", edge, s[j].copy(), t, self.nb_count[j],
+                                     self.neighbours)
+
+    def deliver(self, bank, who, payload, t, number, link: Link):
+        receiver = who + 1 if bank == "leader" else (who[0] + 1, who[1] + 1)
+        key = (receiver, number) if bank == "leader" else (*receiver, number)
+        name = f"leader->{who + 1}" if bank == "leader" else f"{who[0] + 1}->{who[1] + 1}"
+        if key in link.drop:
+            self.messages.append((name, t, None))
+            return
+        if link.delay > 0:
+            flight = (payload, t, t + link.delay)
+            if bank == "leader":
+                self.flight_lead[who] = flight
+            else:
+                self.flight_edge[who] = flight
+            self.messages.append((name, t, t + link.delay))
+            return
+        if bank == "leader":
+            self.heard_lead[who] = (payload, t)
+        else:
+            self.heard_edge[who] = (payload, t)
+        self.messages.append((name, t, t))

@@ -1,0 +1,126 @@
+"""The networked law's limiting cases and guarantees: the lossless continuous strategy is
+law (28), the paper's strategy is law (9), an exact internal model needs one message, the
+same seed gives the same run, and a zero threshold does not chatter."""
+
+import copy
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+from test_networked import scenario_text
+
+from armsync.desired import paper_trajectory
+from armsync.errors import ExpressionError
+from armsync.exosystem import fit_sinusoids, sinusoids, toml_table
+from armsync.scenario import load_scenario, run_scenario
+
+# The same right-hand side computed through the channels' bypass: the solver takes the
+# same steps, so only summation order differs, a few ulp a step; the paper's runs approach
+# a singular configuration that amplifies it (1.9e-10 rad seen on paper-fig5 there).
+SAME_LAW_ATOL = 1e-9
+
+
+def builtin_data(name: str) -> dict:
+    return tomllib.loads(resources.files("armsync.scenario.builtin")
+                         .joinpath(f"{name}.toml").read_text())
+
+
+def networked(name: str, **control) -> dict:
+    data = copy.deepcopy(builtin_data(name))
+    data["control"].update(law="networked", **control)
+    return data
+
+
+def test_the_continuous_lossless_strategy_is_law_28():
+    law28 = run_scenario(load_scenario("paper-continuous"))
+    streams = run_scenario(load_scenario(networked(
+        "paper-continuous", rest="on", leader={"send": "continuous"},
+        neighbours={"send": "continuous"})))
+    # (The paper's exact-inverse run meets a singular Jacobian: both must, at one time.)
+    assert streams.status.code == law28.status.code
+    assert streams.status.t == pytest.approx(law28.status.t, abs=1e-9)
+    np.testing.assert_allclose(streams.q, law28.q, rtol=0, atol=SAME_LAW_ATOL)
+    log = streams.communication
+    np.testing.assert_allclose(log.traffic, 1.0)  # the reference stream, on every channel
+    np.testing.assert_allclose(law28.communication.sent, log.sent, rtol=1e-12)
+
+
+def test_the_papers_strategy_is_law_9():
+    law9 = run_scenario(load_scenario("paper-fig5"))
+    paper = run_scenario(load_scenario(networked(
+        "paper-fig5", rest="off", leader={"send": "schedule"},
+        neighbours={"send": "schedule"})))
+    assert paper.status.code == law9.status.code
+    assert paper.status.t == pytest.approx(law9.status.t, abs=1e-9)
+    np.testing.assert_allclose(paper.q, law9.q, rtol=0, atol=SAME_LAW_ATOL)
+    # It streams in work time only: the schedule's share of the run, on every channel.
+    share = law9.work_fraction if law9.status.ok else None
+    if share is not None:
+        np.testing.assert_allclose(paper.communication.traffic, share, rtol=1e-3)
+
+
+def test_an_exact_internal_model_needs_no_message_after_the_first():
+    """predictor = "model" with the leader's own exosystem: the receivers' prediction is
+    x_d itself, so an event trigger never fires and the run is law (28)'s."""
+    offsets, amplitudes, phases = fit_sinusoids(paper_trajectory(), [3.0, 2.0])
+    exo = sinusoids([3.0, 2.0], amplitudes, phases, offsets)
+    data = tomllib.loads(toml_table(exo))
+    plain = copy.deepcopy(builtin_data("paper-continuous"))
+    plain["control"]["inverse"] = "damped"  # a run to t1 (the exact one stops singular)
+    law28 = run_scenario(load_scenario(dict(plain, desired=data["desired"])))
+    modelled = networked("paper-continuous", rest="on", inverse="damped",
+                         leader={"send": "event", "threshold": 1e-6, "predictor": "model"},
+                         neighbours={"send": "continuous"})
+    modelled["desired"] = data["desired"]
+    result = run_scenario(load_scenario(modelled))
+    assert result.status.ok and law28.status.ok
+    log = result.communication
+    lead = log.of_kind("leader")
+    np.testing.assert_array_equal(log.sent[lead], 1.0)  # message 0 only
+    # Against law (28) on the same exosystem: the receivers' w is integrated by the solver
+    # (error ~1e-11 relative), x_d by expm; the damped run passes close to singular
+    # configurations, where that difference grows to 2.2e-7 rad (seen at t = 7 s).
+    np.testing.assert_allclose(result.q, law28.q, rtol=0, atol=1e-6)
+
+
+def test_the_sum_of_sinusoids_tool_refuses_what_is_not_one():
+    from armsync.desired import Trajectory
+    with pytest.raises(ExpressionError, match="not a sum of sinusoids"):
+        fit_sinusoids(Trajectory.from_expressions(["t**2", "cos(t)"]), [1.0])
+    offsets, amplitudes, phases = fit_sinusoids(paper_trajectory(), [3.0, 2.0])
+    np.testing.assert_allclose(amplitudes, [[2.0, 0.0], [0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(phases[0, 0], 1.0, atol=1e-12)
+
+
+def lossy(seed: int) -> str:
+    return scenario_text(f'send = "periodic"\nperiod = 0.02\nloss = 0.3\nseed = {seed}\n'
+                         'predictor = "first-order"')
+
+
+def test_the_same_seed_gives_the_same_run_and_another_seed_another():
+    first = run_scenario(load_scenario(tomllib.loads(lossy(7))))
+    again = run_scenario(load_scenario(tomllib.loads(lossy(7))))
+    other = run_scenario(load_scenario(tomllib.loads(lossy(8))))
+    np.testing.assert_array_equal(first.q, again.q)
+    np.testing.assert_array_equal(first.communication.messages["arrived"],
+                                  again.communication.messages["arrived"])
+    assert not np.array_equal(first.communication.lost, other.communication.lost)
+    lead = first.communication.of_kind("leader")
+    sent = first.communication.sent[lead] - 1  # messages that could be lost
+    lost = first.communication.lost[lead]
+    # Bernoulli(0.3) on 100 messages per channel: within 4 standard deviations.
+    assert np.all(np.abs(lost - 0.3 * sent) <= 4 * np.sqrt(sent * 0.3 * 0.7))
+    assert np.all(first.communication.delivered[lead] + lost == sent + 1)
+
+
+def test_a_zero_threshold_is_held_to_the_minimum_interval():
+    text = scenario_text('send = "event"\nthreshold = 0.0\nmin_interval = 0.01')
+    result = run_scenario(load_scenario(tomllib.loads(text)))
+    assert result.status.ok
+    summary = result.communication.summary()["leader"]
+    # Every message after the first waits exactly min_interval: the Zeno guard is what
+    # sets the rate (100 a second), and the log says so.
+    assert summary["at_min_interval"] == summary["sent"] - 3
+    # Message 0 and one at 0.01, ..., 2.00 s (none at t1 = 2.01 s).
+    assert summary["traffic_mean"] == pytest.approx((1 + 200) / 2010, abs=1e-12)
