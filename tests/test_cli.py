@@ -28,6 +28,12 @@ SINGULAR_AGENT = 3
 PASSAGE_VARIABLES = {"passage_t", "passage_agent", "passage_work", "passage_branch_before",
                      "passage_branch_after", "passage_inverse_in_use", "passage_count"}
 
+# The communication log of every run (the paper's laws: streamed channels, no message).
+LOG_VARIABLES = {"channel_kind", "channel_sender", "channel_receiver", "channel_payload",
+                 "channel_sent", "channel_delivered", "channel_lost", "channel_streamed_s",
+                 "channel_bytes", "channel_traffic", "message_channel", "message_sent",
+                 "message_arrived"}
+
 BUILTINS = ["paper-continuous", "paper-fig4", "paper-fig5"]
 
 
@@ -182,11 +188,13 @@ def test_show_json_parses():
     assert info["control"]["lam"] == 37 and info["simulation"]["t1"] == 10
 
 
-def test_list_prints_the_three_builtins():
+def test_list_prints_the_builtins():
     code, stdout, _ = call("list")
     assert code == EXIT_OK
     names = [line.split(":", 1)[0] for line in stdout.splitlines()]
-    assert names == BUILTINS
+    strategies = ["net-continuous", "net-event", "net-intermittent", "net-lossy", "net-model",
+                  "net-paper", "net-periodic", "net-sampled-hold"]
+    assert names == sorted(strategies) + BUILTINS
 
 
 # --- bad input ----------------------------------------------------------------------------
@@ -259,8 +267,86 @@ def test_run_metrics_only_keeps_the_metrics_and_drops_the_trajectory(files, tmp_
                 "min_manipulability"):
         assert b["overall"][key] == pytest.approx(a["overall"][key], rel=CROSS_FILE_RTOL)
     with xr.open_dataset(reduced / "result.nc") as ds:
-        assert {"error", "effort", "manipulability", "work"} | PASSAGE_VARIABLES == set(
-            ds.data_vars)
+        assert {"error", "effort", "manipulability", "work"} | PASSAGE_VARIABLES \
+            | LOG_VARIABLES == set(ds.data_vars)
     code, _, err = call("run", files["short"], "--out", tmp_path / "x", "--save", "metrics",
                         "--csv", "--quiet")
     assert code == 2 and "--csv needs the trajectory" in err
+
+
+def test_run_prints_the_traffic_per_kind_of_channel(csv_run):
+    _, stdout, out = csv_run
+    lines = stdout.splitlines()
+    (k,) = [i for i, ln in enumerate(lines) if ln.startswith("max ||x_i - x_d||")]
+    # law (9) streams x_d and every s_j in work time: 62 % of the 2.5 s (1.55 s a channel).
+    assert lines[k + 1] == ("traffic: leader 62 % of the 1 kHz stream (9300 messages, 0 lost),"
+                            " neighbours 62 % (10850 messages, 0 lost)")
+    comm = read_metrics(out)["communication"]
+    assert comm["summary"]["leader"]["channels"] == 6
+    assert comm["summary"]["neighbour"]["traffic_mean"] == pytest.approx(0.62, rel=1e-12)
+    assert len(comm["channels"]) == 6 + 7  # leader -> each agent, one per edge of Fig. 2
+
+
+# --- exosystem ----------------------------------------------------------------------------
+PAPER_XD = ["2*sin(3*t + 1)", "cos(2*t + 6)"]
+# x_d of the printed table against the expressions: a least-squares fit exact to 1e-9 of
+# its scale (armsync.exosystem.FIT_RTOL), written with repr() of float64.
+EXOSYSTEM_ATOL = 1e-9
+
+
+@pytest.mark.parametrize("omegas, exprs, t0", [
+    (["3", "2"], PAPER_XD, "0"),
+    (["1", "2.5"], ["1.5 + 0.2*cos(t) - 0.1*sin(2.5*t)", "0.9 + 0.2*sin(t + 0.3)"], "1.5"),
+])
+def test_exosystem_prints_a_desired_table_that_reproduces_x_d(omegas, exprs, t0):
+    import numpy as np
+
+    from armsync.desired import Trajectory
+
+    argv = ["exosystem", *[a for w in omegas for a in ("--omega", w)], *exprs, "--t0", t0]
+    code, stdout, stderr = call(*argv)
+    assert code == EXIT_OK, stderr
+    table = tomllib.loads(stdout)["desired"]
+    assert table["kind"] == "exosystem" and table["t0"] == float(t0)
+    assert len(table["w0"]) == 1 + 2 * len(omegas) and len(table["C"]) == 2
+    # The table as a scenario's [desired]: the paper-fig4 file with its x_d replaced.
+    text = fig4_toml()
+    start = text.index("[desired]")
+    end = text.index("\n[", start + 1)
+    scenario = load_scenario_text(text[:start] + stdout + text[end:])
+    exact = Trajectory.from_expressions(exprs)
+    for t in (0.0, 0.37, 1.0, 2.2, 7.9):
+        np.testing.assert_allclose(np.asarray(scenario.desired.position(t)),
+                                   np.asarray(exact.position(t)), rtol=0, atol=EXOSYSTEM_ATOL)
+
+
+def load_scenario_text(text):
+    from armsync.scenario import load_scenario
+
+    return load_scenario(tomllib.loads(text))
+
+
+def test_exosystem_of_the_paper_x_d_is_the_docs_example():
+    code, stdout, _ = call("exosystem", "--omega", "3", "--omega", "2", *PAPER_XD)
+    assert code == EXIT_OK
+    table = tomllib.loads(stdout)["desired"]
+    assert table["S"][1][2] == 3.0 and table["S"][3][4] == 2.0
+    assert table["w0"] == [1.0, 0.0, 1.0, 0.0, 1.0]  # (1, sin 0, cos 0, sin 0, cos 0)
+
+
+@pytest.mark.parametrize("exprs, message", [
+    (["2*sin(3*t + 1)", "t**2"], "is not a sum of sinusoids at omegas = [3.0]"),
+    (["2*sin(3*t + 1)", "cos(2*t + 6)"], "is not a sum of sinusoids"),  # omega 2 missing
+    (["2*sin(3*t + 1", "t"], "is not a valid expression"),
+])
+def test_exosystem_of_other_expressions_exits_2_with_the_expression_error(exprs, message):
+    code, stdout, stderr = call("exosystem", "--omega", "3", *exprs)
+    assert code == EXIT_BAD_INPUT
+    assert message in _one_error_line(stderr)
+    assert stdout == ""
+
+
+def test_exosystem_needs_an_omega():
+    with pytest.raises(SystemExit) as exc, redirect_stderr(io.StringIO()):
+        main(["exosystem", "sin(t)", "cos(t)"])
+    assert exc.value.code == EXIT_BAD_INPUT

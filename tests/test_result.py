@@ -32,6 +32,11 @@ NORM_RTOL = 1e-14
 SAVE_DT = 0.05
 T1 = 2.5
 
+CHANNEL_VARIABLES = ("channel_kind", "channel_sender", "channel_receiver", "channel_payload",
+                     "channel_sent", "channel_delivered", "channel_lost", "channel_streamed_s",
+                     "channel_bytes", "channel_traffic")
+MESSAGE_VARIABLES = ("message_channel", "message_sent", "message_arrived")
+
 
 def short_scenario_dict():
     """paper-fig4 over 2.5 s, slowly moving x_d, saved every 0.05 s (one compile, ~5 s)."""
@@ -81,12 +86,16 @@ def test_netcdf_variables_and_dimensions(result, netcdf):
         **{name: ("passage",) for name in ("passage_t", "passage_agent", "passage_work",
                                            "passage_branch_before", "passage_branch_after",
                                            "passage_inverse_in_use")},
+        # The paper's law streams x_d and s_j: its log has channels and no listed message.
+        **{name: ("channel",) for name in CHANNEL_VARIABLES},
+        **{name: ("message",) for name in MESSAGE_VARIABLES},
     }
     assert set(ds.data_vars) == set(dims)
     for name, d in dims.items():
         assert ds[name].dims == d, name
     assert dict(ds.sizes) == dict(time=n_t, agent=n_agents, joint=n_dof, task=2,
-                                  passage=len(result.passages))
+                                  passage=len(result.passages),
+                                  channel=len(result.communication.channels), message=0)
     np.testing.assert_array_equal(ds["agent"].values, np.arange(1, n_agents + 1))
     np.testing.assert_array_equal(ds["joint"].values, [1, 2])
     np.testing.assert_array_equal(ds["task"].values, [1, 2])
@@ -276,3 +285,73 @@ def test_metadata_names_the_scenario_and_versions(result):
     for package in ("armsync", "jax", "jaxlib", "diffrax", "equinox", "numpy"):
         assert versions[package] == metadata.version(package), package
     assert "python" in versions
+
+
+# --- the communication log in result.nc ---------------------------------------------------
+def _networked_text():
+    """tests/test_networked.py's 3-arm scenario over 1 s: x_d sampled every 0.05 s, sent
+    with a 0.03 s delay and lost by an explicit pattern; neighbours event-triggered."""
+    from test_networked import scenario_text  # tests/ is on sys.path (pytest's rootdir)
+
+    text = scenario_text('send = "periodic"\nperiod = 0.05\ndelay = 0.03\n'
+                         'drop = [[2, 3], [1, 5]]',
+                         'send = "event"\nthreshold = 0.05\nmin_interval = 0.01')
+    return text.replace("t1 = 2.01", "t1 = 1.0")
+
+
+@pytest.fixture(scope="module")
+def networked(tmp_path_factory):
+    import tomllib
+
+    r = run_scenario(load_scenario(tomllib.loads(_networked_text())))
+    assert r.status.ok, r.status
+    path = r.save_netcdf(tmp_path_factory.mktemp("networked") / "result.nc")
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        yield r, ds.load()
+
+
+def test_netcdf_holds_the_channels_of_a_networked_run(networked):
+    r, ds = networked
+    log = r.communication
+    assert list(ds["channel"].values) == [c.name for c in log.channels]
+    assert "leader->3" in ds["channel"].values and "1->2" in ds["channel"].values
+    assert list(ds["channel_kind"].values) == [c.kind for c in log.channels]
+    np.testing.assert_array_equal(ds["channel_sender"].values, [c.sender for c in log.channels])
+    np.testing.assert_array_equal(ds["channel_receiver"].values,
+                                  [c.receiver for c in log.channels])
+    for name, value in (("sent", log.sent), ("delivered", log.delivered), ("lost", log.lost),
+                        ("streamed_s", log.streamed), ("bytes", log.bytes),
+                        ("traffic", log.traffic)):
+        np.testing.assert_array_equal(ds[f"channel_{name}"].values, value, err_msg=name)
+    assert ds["channel_streamed_s"].attrs["units"] == "s"
+    assert "reference stream at 1000 Hz" in ds["channel_traffic"].attrs["long_name"]
+    assert ds.attrs["communication_rate"] == log.rate == 1000.0
+    assert log.lost.sum() > 0  # the drop pattern bites
+
+
+def test_netcdf_holds_the_messages_with_nan_for_lost_and_inf_in_flight(networked):
+    r, ds = networked
+    m = r.communication.messages
+    assert ds.sizes["message"] == len(m["sent"]) > 0
+    np.testing.assert_array_equal(ds["message_channel"].values, m["channel"])
+    np.testing.assert_array_equal(ds["message_sent"].values, m["sent"])
+    # assert_array_equal treats NaN as equal to NaN and inf to inf.
+    np.testing.assert_array_equal(ds["message_arrived"].values, m["arrived"])
+    arrived = ds["message_arrived"].values
+    assert np.isnan(arrived).any() and np.isinf(arrived).any()  # lost, and in flight at t1
+    assert ds["message_sent"].attrs["units"] == ds["message_arrived"].attrs["units"] == "s"
+
+
+def test_metrics_carry_the_communication_summary_and_channels(networked):
+    from armsync.metrics import compute_metrics
+
+    r, _ = networked
+    m = compute_metrics(r, settle_time=0.5)
+    comm = m["communication"]
+    assert comm["summary"] == r.communication.summary()
+    assert comm["channels"] == r.communication.per_channel()
+    assert [c["channel"] for c in comm["channels"]][:3] == ["leader->1", "leader->2",
+                                                            "leader->3"]
+    assert comm["summary"]["leader"]["lost"] == 2  # the two dropped messages
+    # Still the schedule's work fraction (no [schedule]: work all the time), not the traffic.
+    assert m["transmission_fraction"] == r.work_fraction == 1.0

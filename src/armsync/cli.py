@@ -1,6 +1,8 @@
 """Command line: parse -> build -> call -> print/save.
 
     armsync run SCENARIO --out DIR [--csv] [--inverse exact|damped]
+    armsync compare SCENARIO [SCENARIO ...] [--out DIR] [--settle-time T] [--inverse ...]
+    armsync exosystem --omega W [--omega W ...] EXPR [EXPR ...] [--t0 T]
     armsync show SCENARIO
     armsync reproduce paper --out DIR
     armsync list
@@ -108,13 +110,36 @@ def _parser():
     bat.add_argument("--quiet", action="store_true", help="no progress bar")
     bat.set_defaults(func=_cmd_batch)
 
+    cmp_ = sub.add_parser("compare", help="run several scenarios and compare error, traffic "
+                                          "and effort in one table and one figure")
+    cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                      help="TOML files or built-in names (see `armsync list`)")
+    cmp_.add_argument("--out", default="out/compare",
+                      help="folder for compare.json and compare.png (default out/compare)")
+    cmp_.add_argument("--settle-time", type=float,
+                      help="T0 [s] of all runs (default: the scenarios' output.settle_time; "
+                           "the largest if they differ)")
+    cmp_.add_argument("--inverse", choices=("exact", "damped"),
+                      help="override control.inverse of every scenario")
+    cmp_.set_defaults(func=_cmd_compare)
+
+    exo = sub.add_parser("exosystem", help="print x_d(t), a sum of sinusoids, as the [desired] "
+                                           "table of an exosystem (kind = \"exosystem\")")
+    exo.add_argument("expressions", nargs="+", metavar="EXPR",
+                     help="x_d, one expression in t per task coordinate (put -- before "
+                          "the first if it starts with -)")
+    exo.add_argument("--omega", type=float, action="append", required=True, metavar="W",
+                     help="a frequency [rad/s] of x_d (repeat for each)")
+    exo.add_argument("--t0", type=float, default=0.0, help="the instant of w0 [s] (default 0)")
+    exo.set_defaults(func=_cmd_exosystem)
+
     lst = sub.add_parser("list", help="list the built-in scenarios")
     lst.set_defaults(func=_cmd_list)
     return p
 
 
 def _cmd_run(args) -> int:
-    from armsync.report.run_outputs import format_passages, write_run
+    from armsync.report.run_outputs import format_passages, format_traffic, write_run
     from armsync.scenario import load_scenario, run_scenario
 
     scenario = load_scenario(args.scenario)
@@ -144,6 +169,8 @@ def _cmd_run(args) -> int:
           f"{'n/a (stopped before T0)' if err is None else f'{err:.4g} m'}; "
           f"final {o['final_error']:.4g} m; effort {o['control_effort']:.4g}; "
           f"x_d transmitted {metrics['transmission_fraction']:.1%} of the time")
+    comm = metrics.get("communication")
+    print(format_traffic(None if comm is None else comm["summary"]))
     print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
     return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
 
@@ -269,6 +296,29 @@ def _cmd_batch(args) -> int:
           f" compile {sum(summary['compile_s']):.2f} s, solve {sum(summary['run_s']):.2f} s")
     print("status: " + ", ".join(f"{k} {v}" for k, v in summary["status_counts"].items()))
     print(f"wrote {summary['files']['table']} and {summary['files']['manifest']}")
+    return EXIT_OK
+
+
+def _cmd_compare(args) -> int:
+    from armsync.report.compare import compare_scenarios, format_table
+
+    report = compare_scenarios(args.scenarios, args.out, settle_time=args.settle_time,
+                               inverse=args.inverse, log=lambda m: print(m, file=sys.stderr))
+    print(format_table(report))
+    print(f"wrote {report['files']['json']} and {report['files']['figure']}")
+    return EXIT_OK if all(r["status"] == "ok" for r in report["rows"]) else EXIT_RUN_STOPPED
+
+
+def _cmd_exosystem(args) -> int:
+    from armsync.desired import Trajectory
+    from armsync.exosystem import fit_sinusoids, sinusoids, toml_table
+
+    trajectory = Trajectory.from_expressions(args.expressions, field="x_d")
+    offsets, amplitudes, phases = fit_sinusoids(trajectory, args.omega, t0=args.t0)
+    exo = sinusoids(args.omega, amplitudes, phases, offsets, t0=args.t0)
+    shown = ", ".join(" ".join(e.split()) for e in args.expressions)
+    sys.stdout.write(f"# x_d(t) = ({shown}), omega = {', '.join(f'{w:g}' for w in args.omega)}"
+                     f" rad/s (armsync exosystem)\n" + toml_table(exo))
     return EXIT_OK
 
 

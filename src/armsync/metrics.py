@@ -80,7 +80,9 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
             the horizon.
     Returns:
         ``{"status", "status_message", "settle_time", "transmission_fraction", "overall",
-        "agents": [{...} per agent, numbered from 1], "singular_passages": [...]}``. Values
+        "agents": [{...} per agent, numbered from 1], "singular_passages": [...]}``, plus
+        ``"communication": {"summary", "channels"}`` when the law logs what crossed the
+        network (``transmission_fraction`` stays the schedule's work fraction). Values
         that need instants after T0 are None when the run stopped before T0.
         ``singular_passages`` lists the passages through det J_i = 0 where nothing watched
         them (:attr:`armsync.result.Result.passages`); ``passages`` per agent counts all.
@@ -136,7 +138,7 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         min_manipulability_agent=summary["min_manipulability_agent"],
         passages=int(np.sum(counts)),
     )
-    return dict(
+    out = dict(
         status=result.status.code,
         status_message=result.status.message,
         status_t=result.status.t,
@@ -148,3 +150,12 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         agents=per_agent,
         singular_passages=[dict(p) for p in result.passages],
     )
+    if result.communication is not None:
+        out["communication"] = communication_metrics(result.communication)
+    return out
+
+
+def communication_metrics(log) -> dict:
+    """What crossed the network (:class:`armsync.communication.log.CommunicationLog`):
+    ``{"summary": log.summary(), "channels": log.per_channel()}``."""
+    return dict(summary=log.summary(), channels=log.per_channel())

@@ -165,6 +165,8 @@ class Result:
             data["passage_count"] = (("agent",), np.asarray(self.passage_counts, dtype=np.int32),
                                      {"long_name": "passages through det J_i = 0 while "
                                                    "unwatched, all of them"})
+        if self.communication is not None:
+            _add_communication(self.communication, coords, data)
         attrs = dict(
             status=self.status.code,
             status_message=self.status.message,
@@ -178,6 +180,12 @@ class Result:
             timings=json.dumps(self.timings),
             metadata=json.dumps(self.metadata, default=str),
         )
+        if self.communication is not None:
+            log = self.communication
+            attrs.update(communication_rate=float(log.rate),
+                         communication_t0=float(log.t0),
+                         communication_duration=float(log.duration),
+                         communication_complete=int(bool(log.complete)))
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def save_netcdf(self, path) -> Path:
@@ -208,3 +216,44 @@ class Result:
 
         return atomic_write(path, write)
 
+
+def _add_communication(log, coords: dict, data: dict) -> None:
+    """The ``channel`` and ``message`` dimensions of a
+    :class:`armsync.communication.log.CommunicationLog` (into ``coords`` and ``data``)."""
+    channels = log.channels
+    # Fixed-width unicode: h5netcdf writes it as a variable-length string.
+    coords["channel"] = np.array([c.name for c in channels], dtype=str)
+    coords["message"] = np.arange(1, len(log.messages["sent"]) + 1)
+    ch, msg = ("channel",), ("message",)
+    rate = f"{log.rate:g} Hz"
+    data.update(
+        channel_kind=(ch, np.array([c.kind for c in channels], dtype=str),
+                      {"long_name": "leader (x_d) or neighbour (s_j)"}),
+        channel_sender=(ch, np.array([c.sender for c in channels], dtype=np.int32),
+                        {"long_name": "sender: 0 the leader, agents from 1"}),
+        channel_receiver=(ch, np.array([c.receiver for c in channels], dtype=np.int32),
+                          {"long_name": "receiving agent (from 1)"}),
+        channel_payload=(ch, np.array([c.payload for c in channels], dtype=np.int32),
+                         {"long_name": "numbers per message, time stamp excluded"}),
+        channel_sent=(ch, np.asarray(log.sent, dtype=float),
+                      {"long_name": "messages sent (a streamed second counts as the "
+                                    f"reference rate, {rate})"}),
+        channel_delivered=(ch, np.asarray(log.delivered, dtype=float),
+                           {"long_name": "messages delivered"}),
+        channel_lost=(ch, np.asarray(log.lost, dtype=float), {"long_name": "messages lost"}),
+        channel_streamed_s=(ch, np.asarray(log.streamed, dtype=float),
+                            {"units": "s", "long_name": "time streamed continuously"}),
+        channel_bytes=(ch, np.asarray(log.bytes, dtype=float),
+                       {"units": "bytes", "long_name": "bytes sent (payload and time stamp, "
+                                                       "8 bytes a number)"}),
+        channel_traffic=(ch, np.asarray(log.traffic, dtype=float),
+                         {"long_name": f"messages as a share of the reference stream at "
+                                       f"{rate}"}),
+        message_channel=(msg, np.asarray(log.messages["channel"], dtype=np.int32),
+                         {"long_name": "index (from 0) into the channel dimension"}),
+        message_sent=(msg, np.asarray(log.messages["sent"], dtype=float),
+                      {"units": "s", "long_name": "send time"}),
+        message_arrived=(msg, np.asarray(log.messages["arrived"], dtype=float),
+                         {"units": "s", "long_name": "arrival time (NaN: lost; inf: in "
+                                                     "flight at the end)"}),
+    )

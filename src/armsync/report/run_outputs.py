@@ -27,6 +27,54 @@ def format_passages(passages: list[dict], total: int | None = None, *, limit: in
     return "\n".join(lines)
 
 
+# How the kinds of channel are named in what armsync prints.
+KIND_LABELS = {"leader": "leader", "neighbour": "neighbours"}
+
+
+def format_rate(rate: float) -> str:
+    """1000 -> '1 kHz', 250 -> '250 Hz'."""
+    return f"{rate / 1000:g} kHz" if rate >= 1000 else f"{rate:g} Hz"
+
+
+def format_count(value) -> str:
+    """A message count: whole messages as an integer; a streamed channel's message
+    equivalents (rate x seconds, maybe fractional) rounded."""
+    return "n/a" if value is None else f"{float(value):.0f}"
+
+
+def format_percent(share) -> str:
+    """A traffic share in percent, three significant digits, no exponent: 0.0204 -> '2.04',
+    0.62 -> '62', 12.3 -> '1230'."""
+    if share is None:
+        return "n/a"
+    value = 100 * float(share)
+    return f"{value:.0f}" if abs(value) >= 100 else f"{value:.3g}"
+
+
+def format_traffic(summary: dict | None) -> str:
+    """The ``traffic:`` line of ``armsync run`` from a communication summary
+    (:meth:`armsync.communication.log.CommunicationLog.summary`): the mean traffic share of
+    each kind of channel, its messages and its losses."""
+    if summary is None:
+        return "traffic: not logged by this law"
+    parts, rate_said = [], False
+    for kind, label in KIND_LABELS.items():
+        k = summary.get(kind) or {}
+        if not k.get("channels"):
+            parts.append(f"{label}: no channel")
+            continue
+        text = f"{label} {format_percent(k['traffic_mean'])} %"
+        if not rate_said:
+            text += f" of the {format_rate(summary['rate'])} stream"
+            rate_said = True
+        parts.append(f"{text} ({format_count(k['sent'])} messages, "
+                     f"{format_count(k['lost'])} lost)")
+    line = "traffic: " + ", ".join(parts)
+    if not summary.get("complete", True):
+        line += " (the message log is incomplete: counts are exact, the list is cut)"
+    return line
+
+
 def write_run(result: Result, out_dir, *, settle_time: float, csv: bool = False,
               stem: str = "result") -> dict:
     """Save a run and its metrics; returns the metrics dict (with timings and paths)."""
