@@ -42,7 +42,7 @@ class Reference:
     """N arms, adjacency ``adjacency[i, j]`` = a_ij (j -> i), law "networked" with rest on."""
 
     def __init__(self, robots, adjacency, *, k, pinned, lam, c, xd, dxd, leader: Link,
-                 neighbours: Link):
+                 neighbours: Link, sample_period=None, torque_limit=None):
         self.arms = PaperNetwork(robots, np.zeros((len(robots),) * 2), k=k, pinned=pinned,
                                  lam=lam, c=c, xd=xd, dxd=dxd)
         self.A = np.asarray(adjacency, dtype=float)
@@ -52,6 +52,8 @@ class Reference:
         self.xd, self.dxd = xd, dxd
         self.leader, self.neighbours = leader, neighbours
         self.edges = [(j, i) for i in range(self.n) for j in range(self.n) if self.A[i, j]]
+        # Sampled-data control: torques computed at t0 + k h and held (zero-order hold).
+        self.sample_period, self.torque_limit = sample_period, torque_limit
 
     # -- what the agents use ---------------------------------------------------------------
     def desired_used(self, t):
@@ -70,7 +72,8 @@ class Reference:
         de = np.einsum("nij,nj->ni", jac, dq) - dxh
         return np.linalg.solve(jac, (de + self.lam * e)[..., None])[..., 0], x, jac, e, q, dq
 
-    def rhs(self, t, y):
+    def torques(self, t, y):
+        """(coupling, u), each (N, 2), at (t, y), with the total clipped to the limit."""
         s, x, jac, e, q, dq = self.sliding(t, y)
         heard = {}
         for (j, i) in self.edges:
@@ -82,6 +85,14 @@ class Reference:
         coupling *= self.c
         u = self.pinned[:, None] * (-self.k[:, None] * s
                                     - self.lam * np.einsum("nji,nj->ni", jac, e))
+        if self.torque_limit is not None:
+            u = np.clip(coupling + u, -self.torque_limit, self.torque_limit) - coupling
+        return coupling, u
+
+    def rhs(self, t, y):
+        q = y[:2 * self.n].reshape(self.n, 2)
+        dq = y[2 * self.n:4 * self.n].reshape(self.n, 2)
+        coupling, u = self.held if self.sample_period else self.torques(t, y)
         th1, th2, th3 = self.arms.th.T
         c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
         mass = np.empty((self.n, 2, 2))
@@ -128,6 +139,8 @@ class Reference:
         for edge, flight in self.flight_edge.items():
             if flight is not None:
                 out.append((("arrive-nb", edge), lambda t, y, ta=flight[2]: t - ta))
+        if self.sample_period:
+            out.append(("sample", lambda t, y: t - self.next_sample))
         return out
 
     def run(self, q0, dq0, t0, t1):
@@ -144,6 +157,9 @@ class Reference:
         self.heard_edge = {(j, i): (s0[j].copy(), t0) for (j, i) in self.edges}
         self.flight_edge = {edge: None for edge in self.edges}
         self.messages = []
+        if self.sample_period:
+            self.held = self.torques(t0, y)
+            self.next_sample = t0 + self.sample_period
         t = t0
         while True:
             named = self.send_functions()
@@ -189,6 +205,9 @@ class Reference:
                     if edge[0] == j:
                         self.deliver("nb", edge, s[j].copy(), t, self.nb_count[j],
                                      self.neighbours)
+        if self.sample_period and t - self.next_sample >= -REACHED:
+            self.held = self.torques(t, y)  # with what the channels now hold
+            self.next_sample += self.sample_period
 
     def deliver(self, bank, who, payload, t, number, link: Link):
         receiver = who + 1 if bank == "leader" else (who[0] + 1, who[1] + 1)

@@ -29,7 +29,7 @@ LAM, C, K = 5.0, 6.0, 40.0
 T1 = 2.01
 
 
-def scenario_text(leader: str, neighbours: str = 'send = "continuous"') -> str:
+def scenario_text(leader: str, neighbours: str = 'send = "continuous"', extra: str = "") -> str:
     edges = ", ".join(f"{{from = {a}, to = {b}}}" for a, b in EDGES)
     agents = "\n".join(f'[[agents]]\nrobot = "{r}"\nq0 = {list(q)}\n'
                        for r, q in zip(["a", "b", "a"], Q0.tolist(), strict=True))
@@ -55,6 +55,7 @@ lambda = {LAM}
 c = {C}
 k = {K}
 pinned = [1]
+{extra}
 [control.leader]
 {leader}
 [control.neighbours]
@@ -65,7 +66,7 @@ t1 = {T1}
 """
 
 
-def reference(leader: Link, neighbours: Link = Link()):
+def reference(leader: Link, neighbours: Link = Link(), **options):
     adjacency = np.zeros((3, 3))
     for a, b in EDGES:
         adjacency[b - 1, a - 1] = 1.0
@@ -73,14 +74,14 @@ def reference(leader: Link, neighbours: Link = Link()):
                     pinned=np.array([1.0, 0, 0]), lam=LAM, c=C,
                     xd=lambda t: np.array([1.7 + 0.2 * np.sin(2 * t), 0.9 + 0.2 * np.cos(3 * t)]),
                     dxd=lambda t: np.array([0.4 * np.cos(2 * t), -0.6 * np.sin(3 * t)]),
-                    leader=leader, neighbours=neighbours)
+                    leader=leader, neighbours=neighbours, **options)
     return ref.run(Q0, np.zeros_like(Q0), 0.0, T1)
 
 
-def compare(text: str, leader: Link, neighbours: Link = Link()):
+def compare(text: str, leader: Link, neighbours: Link = Link(), **options):
     result = run_scenario(load_scenario(tomllib.loads(text)))
     assert result.status.code == "ok", result.status.message
-    q_end, messages = reference(leader, neighbours)
+    q_end, messages = reference(leader, neighbours, **options)
     log = result.communication
     names = [c.name for c in log.channels]
     ours = sorted((names[c], s, a) for c, s, a in zip(
@@ -140,3 +141,16 @@ def test_event_triggered_neighbour_messages():
                           'send = "event"\nthreshold = 0.05\nrelative = 0.05\n'
                           'min_interval = 0.005'),
             Link(), Link("event", threshold=0.05, relative=0.05, min_interval=0.005))
+
+
+def test_sampled_data_control_with_saturated_torques():
+    """Torques computed every 5 ms from the state and held, each joint's total clipped to
+    20 N m, with x_d sampled every 20 ms (the samples coincide every fourth control
+    period: the messages first, then the sample)."""
+    result, _ = compare(
+        scenario_text('send = "periodic"\nperiod = 0.02\npredictor = "first-order"',
+                      extra="torque_limit = 20.0\n[control.sampling]\nperiod = 0.005\n"),
+        Link("periodic", "first-order", period=0.02), sample_period=0.005, torque_limit=20.0)
+    total = result.u + result.coupling
+    assert np.max(np.abs(total)) <= 20.0 + 1e-9
+    assert np.max(np.abs(total)) >= 19.9  # the limit is reached: the case tests it

@@ -124,3 +124,28 @@ def test_a_zero_threshold_is_held_to_the_minimum_interval():
     assert summary["at_min_interval"] == summary["sent"] - 3
     # Message 0 and one at 0.01, ..., 2.00 s (none at t1 = 2.01 s).
     assert summary["traffic_mean"] == pytest.approx((1 + 200) / 2010, abs=1e-12)
+
+
+def test_a_batch_varies_a_threshold_and_keeps_each_runs_messages():
+    """Two thresholds in one vmapped batch: each member equals its single run, messages
+    and all (the error-traffic front of S3 is made this way)."""
+    from armsync.engine import Variation, simulate_batch
+    from armsync.scenario import build_control, build_network
+
+    text = scenario_text('send = "event"\nthreshold = 0.02\nmin_interval = 0.01\n'
+                         'predictor = "first-order"')
+    singles = [run_scenario(load_scenario(tomllib.loads(text.replace("0.02", str(th)))))
+               for th in (0.02, 0.005)]
+    scenario = load_scenario(tomllib.loads(text))
+    batch = simulate_batch(build_network(scenario), build_control(scenario),
+                           scenario.schedule, scenario.desired, scenario.t_span,
+                           Variation(law={"leader.link.threshold": np.array([0.02, 0.005])}),
+                           q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver)
+    for r, single in enumerate(singles):
+        assert batch.status[r].ok
+        np.testing.assert_allclose(batch.q[r, -1], single.q[-1], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(batch.communication[r].sent, single.communication.sent)
+        np.testing.assert_allclose(batch.communication[r].messages["sent"],
+                                   single.communication.messages["sent"], rtol=0,
+                                   atol=1e-9)  # the bisection's tolerance (2e-10 s seen)
+    assert batch.communication[1].sent[0] > batch.communication[0].sent[0]

@@ -158,7 +158,8 @@ class Bank(eqx.Module):
         new["count"] = count
         new["sent"] = jnp.where(fired[:, None], payload, state["sent"])
         new["sent_t"] = jnp.where(fired, t, state["sent_t"])
-        new["next_t"] = jnp.where(fired, link.next_after(t, jnp.arange(self.n_senders), count),
+        new["next_t"] = jnp.where(fired, link.next_after(state["next_t"],
+                                                         jnp.arange(self.n_senders), count),
                                   state["next_t"])
         receiver = jnp.arange(self.n_channels)
         number = count[self.source]

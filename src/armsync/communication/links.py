@@ -81,7 +81,8 @@ class Link(eqx.Module):
         return jax.vmap(one)(jnp.asarray(who, jnp.int32), jnp.asarray(number, jnp.int32))
 
     def next_after(self, t, sender, count):
-        """The next send instant of a periodic or random sender after a message at t."""
+        """The next send instant of a periodic or random sender after the one scheduled at
+        ``t`` (the schedule's instant, not where the event was located: no drift)."""
         if self.rule == "periodic":
             return t + self.period
         u = self.draw(3, sender, count)

@@ -53,6 +53,8 @@ class LawInputs(eqx.Module):
             agents is its business, e.g. through channels).
         ddxd: (m,) x_d'', or None on the right-hand side (only triggers and events get it).
         coupling: the digraph (:class:`armsync.control.pinning.EdgeCoupling`).
+        arms: the stacked arms (:class:`armsync.robots.base.AbstractArm`), for a law that
+            evaluates kinematics elsewhere than at q (a measurement with noise).
     """
 
     t: jnp.ndarray
@@ -66,6 +68,7 @@ class LawInputs(eqx.Module):
     dxd: jnp.ndarray
     ddxd: jnp.ndarray | None
     coupling: eqx.Module
+    arms: eqx.Module | None = None
 
 
 class AbstractLaw(eqx.Module):
@@ -159,7 +162,8 @@ class RunRecord:
         t0, t_end: where the run started and ended [s]; work_time: seconds of work time
             in [t0, t_end] (the schedule's).
         event_times: (K,) the logged events' times; event_log: (K, log_size) their entries
-            (the first ``solver.event_log``); events: how many there were in all.
+            (the first ``solver.event_log`` of those with a non-zero entry); events: how
+            many such events there were in all.
         final_state: the law's state at t_end.
         coupling: the digraph (:class:`armsync.control.pinning.EdgeCoupling`); task_dim,
             n_dof: the arms' task dimension and joints.

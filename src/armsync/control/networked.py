@@ -33,15 +33,16 @@ import numpy as np
 
 from armsync.communication import predictors
 from armsync.communication.bank import DELIVERED, IN_FLIGHT, LOST, Bank, pack, size_of, unpack
-from armsync.communication.links import Link
+from armsync.communication.links import TIME_TOL, Link
 from armsync.communication.log import DEFAULT_RATE, CommunicationLog, network_channels
 from armsync.control.base import register_law
 from armsync.control.pinning import PinningControl
+from armsync.control.sampling import Sampler, saturate
 from armsync.errors import ScenarioError
 from armsync.validate import real
 
 REST_MODES = ("off", "on")
-TABLE_KEYS = frozenset({"leader", "neighbours", "rest", "rate"})
+TABLE_KEYS = frozenset({"leader", "neighbours", "rest", "rate", "sampling", "torque_limit"})
 BANKS = ("leader", "neighbours")
 
 
@@ -55,6 +56,9 @@ class NetworkedControl(PinningControl):
         rate: the reference stream [messages/s] that traffic is measured against.
         exosystem: the leader's exosystem (:class:`armsync.exosystem.Exosystem`) when the
             leader's predictor is ``"model"`` (it sends w), else None.
+        sampler: sampled-data control with measurement noise
+            (:class:`armsync.control.sampling.Sampler`), or None: torques in continuous time.
+        torque_limit: each joint's total torque is clipped to this [N m] (None: no limit).
     """
 
     leader: Bank = None
@@ -62,6 +66,8 @@ class NetworkedControl(PinningControl):
     rest: str = eqx.field(static=True, default="off")
     rate: float = eqx.field(static=True, default=DEFAULT_RATE)
     exosystem: object = None
+    sampler: Sampler | None = None
+    torque_limit: jnp.ndarray | None = None
 
     kind: ClassVar[str] = "networked"
     TRIGGERED: ClassVar[bool] = True
@@ -107,27 +113,48 @@ class NetworkedControl(PinningControl):
                       C=None if exo is None else exo.C)
         neighbours = Bank(link=hear, source=jnp.asarray(coupling.senders, jnp.int32),
                           n_senders=n, dim=d, payload_size=d)
+        sampler = (Sampler.from_table(options["sampling"], f"{field}.sampling")
+                   if "sampling" in options else None)
+        limit = (jnp.asarray(real(options["torque_limit"], f"{field}.torque_limit",
+                                  error=ScenarioError, gt=0))
+                 if "torque_limit" in options else None)
         values = {f.name: getattr(base, f.name) for f in dataclasses.fields(PinningControl)}
         return cls(**values, leader=leader, neighbours=neighbours, rest=rest, rate=rate,
-                   exosystem=exo)
+                   exosystem=exo, sampler=sampler, torque_limit=limit)
 
     # -- the state ------------------------------------------------------------------------
 
+    def _held_layout(self):
+        """The sampler's state: the held torques (n rows of N), the next sample time and
+        the sample count."""
+        if self.sampler is None:
+            return []
+        n, d = self.leader.n_channels, self.neighbours.dim
+        return [("coupling", (d, n)), ("u", (d, n)), ("next", ()), ("count", ())]
+
     def _layout(self):
         return ([("leader." + k, s) for k, s in self.leader.layout]
-                + [("neighbours." + k, s) for k, s in self.neighbours.layout])
+                + [("neighbours." + k, s) for k, s in self.neighbours.layout]
+                + [("held." + k, s) for k, s in self._held_layout()])
 
     def state_size(self, network) -> int:
         return size_of(self._layout())
 
+    def unpack_state(self, state):
+        """(leader bank, neighbour bank, sampler) state dicts of the flat ``state``."""
+        return self._unpack(state)
+
     def _unpack(self, state):
         lead, rest = unpack(state, self.leader.layout)
-        hear, _ = unpack(rest, self.neighbours.layout)
-        return lead, hear
+        hear, rest = unpack(rest, self.neighbours.layout)
+        held, _ = unpack(rest, self._held_layout())
+        return lead, hear, held
 
-    def _pack(self, lead, hear):
-        return jnp.concatenate([pack(lead, self.leader.layout),
-                                pack(hear, self.neighbours.layout)])
+    def _pack(self, lead, hear, held):
+        parts = [pack(lead, self.leader.layout), pack(hear, self.neighbours.layout)]
+        if self.sampler is not None:
+            parts.append(pack(held, self._held_layout()))
+        return jnp.concatenate(parts)
 
     def _leader_payload(self, inputs):
         w = None if self.exosystem is None else self.exosystem.state(inputs.t)
@@ -157,8 +184,15 @@ class NetworkedControl(PinningControl):
         xd, dxd = self._desired_used(inputs, lead)
         return self.sliding_variable(inputs.x, inputs.dx, inputs.dq, inputs.jac, xd, dxd)
 
-    def torques(self, inputs, state=None, unit=None):
-        lead, hear = self._unpack(state)
+    def _live_torques(self, inputs, lead, hear, q, dq, unit=None):
+        """(coupling, u, s) from joint states ``q``, ``dq`` (rows) and what the channels
+        hold at inputs.t, saturated; computed whatever the work flag."""
+        if q is inputs.q:
+            x, jac = inputs.x, inputs.jac
+            dx = inputs.dx
+        else:
+            x, jac = inputs.arms.kinematics_rows(q)
+            dx = [sum(jac[i][j] * dq[j] for j in range(len(dq))) for i in range(len(jac))]
         xd, dxd = self._desired_used(inputs, lead)
         exact = self._streaming(self.neighbours, inputs.work)
         heard, _ = self.neighbours.received(hear, inputs.t)  # (E, n)
@@ -167,9 +201,31 @@ class NetworkedControl(PinningControl):
             return [jnp.where(exact, s[j][self.neighbours.source], heard[:, j])
                     for j in range(len(s))]
 
-        on = inputs.work if self.rest == "off" else jnp.ones_like(inputs.work)
-        return self.torques_from(on, inputs.x, inputs.dx, inputs.dq, inputs.jac, xd, dxd,
-                                 inputs.coupling, unit=unit, neighbour_s=neighbour_s)
+        coupling, u, s = self.torques_from(jnp.ones_like(inputs.work), x, dx, dq, jac, xd,
+                                           dxd, inputs.coupling, unit=unit,
+                                           neighbour_s=neighbour_s)
+        coupling, u = saturate(coupling, u, self.torque_limit)
+        return coupling, u, s
+
+    def torques(self, inputs, state=None, unit=None):
+        lead, hear, held = self._unpack(state)
+        if self.sampler is None:
+            coupling, u, s = self._live_torques(inputs, lead, hear, inputs.q, inputs.dq, unit)
+        else:
+            coupling = [held["coupling"][j] for j in range(held["coupling"].shape[0])]
+            u = [held["u"][j] for j in range(held["u"].shape[0])]
+            s = self._sliding(inputs, lead)
+        on = (jnp.asarray(inputs.work) > 0) if self.rest == "off" else jnp.ones((), bool)
+        return ([jnp.where(on, c, 0.0) for c in coupling], [jnp.where(on, v, 0.0) for v in u],
+                s)
+
+    def _sample(self, inputs, lead, hear, count, at):
+        """The held torques of sample number ``count`` at inputs.t (noisy measurement);
+        ``at`` is its scheduled instant (the next is ``at + period``: no drift)."""
+        q, dq = self.sampler.measure(inputs.q, inputs.dq, count)
+        coupling, u, _ = self._live_torques(inputs, lead, hear, q, dq)
+        return dict(coupling=jnp.stack(coupling), u=jnp.stack(u),
+                    next=at + self.sampler.period, count=jnp.asarray(count, float))
 
     def inverse_in_use(self, work, coupling, state=None):
         on = work if self.rest == "off" else jnp.ones_like(jnp.asarray(work, float))
@@ -181,15 +237,18 @@ class NetworkedControl(PinningControl):
         t = inputs.t
         lead = self.leader.initial(t, self._leader_payload(inputs))
         s = jnp.stack(self._sliding(inputs, lead), axis=-1)  # (N, n)
-        return self._pack(lead, self.neighbours.initial(t, s))
+        hear = self.neighbours.initial(t, s)
+        held = None if self.sampler is None else self._sample(inputs, lead, hear, 0, t)
+        return self._pack(lead, hear, held)
 
     def state_rate(self, inputs, state):
-        lead, hear = self._unpack(state)
-        return self._pack(self.leader.rate(lead), self.neighbours.rate(hear))
+        lead, hear, held = self._unpack(state)
+        return self._pack(self.leader.rate(lead), self.neighbours.rate(hear),
+                          {k: jnp.zeros_like(v) for k, v in held.items()})
 
     def at_switch(self, inputs, state):
         """Entering rest time, a stream stops: its receivers go on from its last value."""
-        lead, hear = self._unpack(state)
+        lead, hear, held = self._unpack(state)
         rest = jnp.asarray(inputs.work) <= 0
         if self.leader.link.rule == "schedule":
             stopped = self.leader.restart_stream(lead, inputs.t, self._leader_payload(inputs))
@@ -198,20 +257,23 @@ class NetworkedControl(PinningControl):
             s = jnp.stack(self._sliding(inputs, lead), axis=-1)
             stopped = self.neighbours.restart_stream(hear, inputs.t, s)
             hear = {k: jnp.where(rest, stopped[k], v) for k, v in hear.items()}
-        return self._pack(lead, hear)
+        return self._pack(lead, hear, held)
 
     def trigger(self, inputs, state):
-        lead, hear = self._unpack(state)
+        lead, hear, held = self._unpack(state)
         s = jnp.stack(self._sliding(inputs, lead), axis=-1)
-        return jnp.maximum(self.leader.trigger(lead, inputs.t, inputs.xd[None, :]),
-                           self.neighbours.trigger(hear, inputs.t, s))
+        value = jnp.maximum(self.leader.trigger(lead, inputs.t, inputs.xd[None, :]),
+                            self.neighbours.trigger(hear, inputs.t, s))
+        if self.sampler is not None:
+            value = jnp.maximum(value, inputs.t - held["next"])
+        return value
 
     def _fire(self, inputs, state):
         """(state after the event, the log entry): arrivals, then the leader's sends, then
         the agents' sends with s_j from the x_d they now have."""
         t = inputs.t
         level = self.trigger(inputs, state)
-        lead, hear = self._unpack(state)
+        lead, hear, held = self._unpack(state)
         lead, lead_in = self.leader.deliver(lead, t)
         lead, lead_out = self.leader.send(lead, t, inputs.xd[None, :],
                                           self._leader_payload(inputs), level)
@@ -219,7 +281,12 @@ class NetworkedControl(PinningControl):
         s = jnp.stack(self._sliding(inputs, lead), axis=-1)
         hear, hear_out = self.neighbours.send(hear, t, s, s, level)
         entry = jnp.concatenate([lead_out, lead_in, hear_out, hear_in]).astype(float)
-        return self._pack(lead, hear), entry
+        if self.sampler is not None:
+            # A sample due now is taken after the messages, with what they brought.
+            due = t - held["next"] >= -TIME_TOL
+            new = self._sample(inputs, lead, hear, held["count"] + 1, held["next"])
+            held = {k: jnp.where(due, new[k], v) for k, v in held.items()}
+        return self._pack(lead, hear, held), entry
 
     def on_trigger(self, inputs, state):
         return self._fire(inputs, state)[0]
@@ -239,7 +306,7 @@ def communication_log(law: NetworkedControl, run) -> CommunicationLog:
     coupling = run.coupling
     channels = network_channels(coupling.n_agents, coupling.senders, coupling.receivers,
                                 run.task_dim, run.n_dof, law.leader.payload_size)
-    lead, hear = law._unpack(jnp.asarray(run.final_state))
+    lead, hear, _ = law.unpack_state(jnp.asarray(run.final_state))
     duration = run.t_end - run.t0
     sent, delivered, lost, streamed = [], [], [], []
     for bank, st in ((law.leader, lead), (law.neighbours, hear)):

@@ -26,11 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync.control.base import AbstractLaw
+from armsync.control.base import AbstractLaw, RunRecord
 from armsync.control.pinning import EdgeCoupling
 from armsync.engine.closed_loop import Network, Problem
 from armsync.engine.guard import refine_passages
-from armsync.engine.layout import flatten, unflatten
+from armsync.engine.layout import flatten, law_state_of, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
 from armsync.engine.single import (initial_law_state, passage_records, save_times,
                                    singular_start)
@@ -114,6 +114,9 @@ class BatchResult:
         passages: per run, the logged passages through det J = 0 while unwatched (as
             :attr:`armsync.result.Result.passages`; in ``"stack"`` mode the runs share one
             log, so a run may list fewer than it had); passage_counts: (B, N) all of them.
+        communication: per run, what crossed the network
+            (:class:`armsync.communication.log.CommunicationLog`; ``"vmap"`` mode; None
+            where the law does not say).
     """
 
     t: np.ndarray
@@ -129,6 +132,7 @@ class BatchResult:
     manipulability: np.ndarray | None = None
     passages: list | None = None
     passage_counts: np.ndarray | None = None
+    communication: list | None = None
 
 
 def simulate_batch(
@@ -192,7 +196,11 @@ def simulate_batch(
     if stateful:
         shared = Problem(network=network, control=control, desired=desired,
                          starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]))
-        law_state = jnp.stack([initial_law_state(shared, t0, q0b[r]) for r in range(b)])
+        # Each run's own law: its start may depend on a varied parameter (a period).
+        law_state = jnp.stack([initial_law_state(eqx.tree_at(
+            lambda p: p.control, shared, _with(control, lawb, [jnp.asarray(v[r])
+                                                               for v in lawb.values()])),
+            t0, q0b[r]) for r in range(b)])
     v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents))),
                             law_state))
     laws = (lawb, pb, sb, eb)
@@ -202,7 +210,7 @@ def simulate_batch(
     else:
         out, compile_s, run_s = _solve_stacked(network, control, desired, solver, ts, v0, laws,
                                                seg_ends, save)
-    ys, v_end, steps, log, times, diag = out
+    ys, v_end, steps, log, times, diag, *events = out
     expressions = getattr(desired, "expressions", None)
     statuses = [status_of(_run_of(diag, r), solver, inverse=control.jacobian_inverse, t1=t1,
                           expressions=expressions) for r in range(b)]
@@ -216,10 +224,32 @@ def simulate_batch(
         err, manip, effort = ys
         series = dict(q=None, dq=None, effort=effort, error=err, manipulability=manip)
     records = [passage_records(log, times, t_end[r], run=r) for r in range(b)]
+    communication = None
+    if events:
+        communication = [_communication(network, _with(control, lawb, [
+            jnp.asarray(v[r]) for v in lawb.values()]), r, t0, t_end[r], sb[r], eb[r],
+            v_end[r], events[0]) for r in range(b)]
     return BatchResult(t=np.asarray(ts), t_end=t_end, status=statuses, num_steps=steps,
                        mode=mode, passages=records, passage_counts=np.asarray(log.counts),
+                       communication=communication,
                        timings=dict(compile_s=compile_s, run_s=run_s, per_run_s=run_s / b),
                        **series)
+
+
+def _communication(network, law, r, t0, t_end, starts, ends, v_end, events):
+    """Run r's :class:`armsync.communication.log.CommunicationLog` (or None)."""
+    times, entries, logged = events
+    count = int(logged[r])
+    keep = np.isfinite(times[r]) & (times[r] <= t_end)
+    lo, hi = np.maximum(starts, t0), np.minimum(ends, t_end)
+    work = float(np.sum(np.where(np.isfinite(lo) & np.isfinite(hi), np.maximum(hi - lo, 0),
+                                 0.0)))
+    return law.communication(RunRecord(
+        t0=t0, t_end=float(t_end), work_time=work, event_times=times[r][keep][:count],
+        event_log=entries[r][keep][:count], events=count,
+        final_state=np.asarray(law_state_of(jnp.asarray(v_end), network.n_agents,
+                                            network.n_dof)),
+        coupling=network.coupling, task_dim=network.arms.task_dim, n_dof=network.n_dof))
 
 
 def _per_run(value, shared, b, shape, name, what="runs first"):
@@ -362,12 +392,14 @@ def _solve_vmap(network, control, desired, solver, ts, v0, laws, seg_ends, save)
                                key=("vmap", solve, tuple(axes_key[0]), axes_key[1]))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    ts_saved, ys, v_end, stats, log, diag, _ = jax.block_until_ready(compiled(*inputs))
+    ts_saved, ys, v_end, stats, log, diag, events = jax.block_until_ready(compiled(*inputs))
     run_s = time.perf_counter() - start
     ys = _mask_unreached(np.asarray(ts_saved), jax.tree_util.tree_map(np.asarray, ys))
     log = jax.tree_util.tree_map(np.asarray, log)
+    events = (*(np.asarray(a) for a in events), np.asarray(stats["num_logged_events"]))
     return ((ys, np.asarray(v_end), np.asarray(stats["num_steps"]), log,
-             refine_passages(log, network.arms), diagnosis_dict(diag)), compile_s, run_s)
+             refine_passages(log, network.arms), diagnosis_dict(diag), events), compile_s,
+            run_s)
 
 
 def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, save):

@@ -117,7 +117,7 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state
     if work is None:
         work = work_indicator(t, problem.starts, problem.ends)
     inputs = LawInputs(t=t, work=work, q=q, dq=dq, x=x, dx=dx, jac=jac, xd=xd, dxd=dxd,
-                       ddxd=None, coupling=network.coupling)
+                       ddxd=None, coupling=network.coupling, arms=network.arms)
     tau_c, u, s = problem.control.torques(inputs, state=law_state, unit=unit)
     ddq = solve_rows(mass, [tau_c[j] + u[j] - cdq[j] for j in range(n)])
     effort = sum(uj**2 for uj in u)
@@ -178,7 +178,7 @@ def law_inputs(t, v, problem: Problem, work) -> LawInputs:
     dx = matvec_rows(jac, dq)
     xd, dxd, ddxd = desired_derivatives(problem.desired, t)
     return LawInputs(t=t, work=work, q=q, dq=dq, x=x, dx=dx, jac=jac, xd=xd, dxd=dxd,
-                     ddxd=ddxd, coupling=problem.network.coupling)
+                     ddxd=ddxd, coupling=problem.network.coupling, arms=problem.network.arms)
 
 
 def metric_signals(t, v, problem: Problem):

@@ -73,8 +73,9 @@ class _Carry(eqx.Module):
     log: PassageLog
     diagnosis: Diagnosis
     events: jnp.ndarray          # the law's events so far
-    event_times: jnp.ndarray     # (setup.event_log,) the first ones, inf beyond
-    event_log: jnp.ndarray       # (setup.event_log, law.log_size(N)) what the law keeps
+    logged: jnp.ndarray          # those kept: all, or those with a non-zero log entry
+    event_times: jnp.ndarray     # (setup.event_log,) the first kept ones, inf beyond
+    event_log: jnp.ndarray       # (setup.event_log, law.log_size(N)) their entries
     fresh: jnp.ndarray           # True on entering segment k (the law's at_switch is due)
 
 
@@ -213,6 +214,17 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
         v = jnp.where(due, jax.lax.dynamic_update_slice_in_dim(v, renewed, offset, axis=-1), v)
         return v, due, row
 
+    def record(c: _Carry, happened, t, row) -> _Carry:
+        """Count an event at t; keep its time and log entry when the law has no entries or
+        this one says something (an event that sent no message, e.g. a control sample,
+        leaves the log to the messages)."""
+        keep = happened & ((row.shape[-1] == 0) | jnp.any(row != 0))
+        return eqx.tree_at(
+            lambda cc: (cc.events, cc.logged, cc.event_times, cc.event_log), c,
+            (c.events + happened.astype(jnp.int32), c.logged + keep.astype(jnp.int32),
+             jnp.where(keep, c.event_times.at[c.logged].set(t, mode="drop"), c.event_times),
+             jnp.where(keep, c.event_log.at[c.logged].set(row, mode="drop"), c.event_log)))
+
     def solve(problem: Problem, v0, ts, segment_ends, limits: Limits):
         triggered = type(problem.control).TRIGGERED
         # Only a law with a trigger has events to keep.
@@ -244,7 +256,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                         pending=_code(RUNNING),
                         ts=jnp.full((n_saved + window,), jnp.inf, ts.dtype), ys=ys0,
                         log=PassageLog.empty(network.n_agents, network.n_dof),
-                        diagnosis=diag0, events=int0,
+                        diagnosis=diag0, events=int0, logged=int0,
                         event_times=jnp.full((log_rows,), jnp.inf, ts.dtype),
                         event_log=jnp.zeros((log_rows, log_width), v0.dtype),
                         fresh=jnp.ones((), bool))
@@ -255,12 +267,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             v_in, due, due_row = enter(problem, c.k, c.t, c.v, segment_ends, log_width)
             due = entering & due
             c = eqx.tree_at(
-                lambda cc: (cc.v, cc.events, cc.event_times, cc.event_log), c,
-                (jnp.where(entering, v_in, c.v), c.events + due.astype(jnp.int32),
-                 jnp.where(due, c.event_times.at[c.events].set(c.t, mode="drop"),
-                           c.event_times),
-                 jnp.where(due, c.event_log.at[c.events].set(due_row, mode="drop"),
-                           c.event_log)))
+                lambda cc: cc.v, c, jnp.where(entering, v_in, c.v))
+            c = record(c, due, c.t, due_row)
             segment, det = segment_at(problem, c.k, c.t, c.v, segment_ends, limits)
             h0, f0 = initial_step(flat_field, c.t, c.v, segment, order=order, rtol=limits.rtol,
                                   atol=limits.atol, norm=norm, t_end=t_next)
@@ -357,10 +365,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                 diagnose(segment, c.t, c.v, f0, det, desired, margin, c.dt, now), c.diagnosis)
             advance = (~decided_here) & (solved == RUNNING) & ~restart
             restarted = (~decided_here) & restart
-            event_times = jnp.where(restarted, c.event_times.at[c.events].set(t_fin, mode="drop"),
-                                    c.event_times)
-            event_log = jnp.where(restarted, c.event_log.at[c.events].set(event_row, mode="drop"),
-                                  c.event_log)
+            kept = record(c, restarted, t_fin, event_row)
             return _Carry(
                 k=jnp.where(advance, c.k + 1, c.k), t=jnp.where(decided_here, c.t, t_fin),
                 v=jnp.where(decided_here, c.v, v_fin),
@@ -370,13 +375,13 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                 rejected=c.rejected + _count(sol.stats["num_rejected_steps"]),
                 segments=c.segments + jnp.where(decided_here, 0, 1), outcome=outcome,
                 pending=pending, ts=ts_buf, ys=ys_buf, log=guard.log, diagnosis=diag,
-                events=c.events + restarted.astype(jnp.int32), event_times=event_times,
-                event_log=event_log, fresh=advance)
+                events=kept.events, logged=kept.logged, event_times=kept.event_times,
+                event_log=kept.event_log, fresh=advance)
 
         final = jax.lax.while_loop(lambda c: c.outcome == RUNNING, body, carry0)
         stats = dict(num_steps=final.steps, num_accepted_steps=final.accepted,
                      num_rejected_steps=final.rejected, num_segments=final.segments,
-                     num_law_events=final.events)
+                     num_law_events=final.events, num_logged_events=final.logged)
         return (final.ts[:n_saved], jax.tree_util.tree_map(lambda a: a[:n_saved], final.ys),
                 final.v, stats, final.log, final.diagnosis, (final.event_times, final.event_log))
 

@@ -1,7 +1,8 @@
-"""Sweeps: many runs of one scenario (Monte Carlo, gain maps, schedule seeds), chunked,
-resumable, one Parquet row per run."""
+"""Sweeps: many runs of one scenario (Monte Carlo, gain maps, schedule seeds, channel
+parameters of the networked law), chunked, resumable, one Parquet row per run."""
 
-from armsync.sweep.run import chunk_metrics, plan_sweep, run_sweep
-from armsync.sweep.spec import Vary, parse_vary
+from armsync.sweep.run import TRAFFIC_COLUMNS, chunk_metrics, plan_sweep, run_sweep, traffic_columns
+from armsync.sweep.spec import CHANNEL_PARAMS, Vary, parse_vary
 
-__all__ = ["Vary", "chunk_metrics", "parse_vary", "plan_sweep", "run_sweep"]
+__all__ = ["CHANNEL_PARAMS", "TRAFFIC_COLUMNS", "Vary", "chunk_metrics", "parse_vary",
+           "plan_sweep", "run_sweep", "traffic_columns"]

@@ -32,13 +32,18 @@ from armsync.metrics import run_summary
 from armsync.scenario import build_control, build_network, scenario_from_dict
 from armsync.scenario.schema import Scenario
 from armsync.schedules import RandomAperiodic
-from armsync.sweep.spec import Vary, draw, grid_points, indexed_gain, indexed_state, param_name
+from armsync.sweep.spec import (Vary, channel_field, channel_law, draw, grid_points,
+                                indexed_gain, indexed_state, param_name)
 from armsync.versions import versions
 
 DEFAULT_CHUNK = 256
 # Random initial conditions closer than this factor to the singular threshold are redrawn:
 # a batch refuses singular starts, and a start that close stops at once.
 START_MARGIN = 10.0
+# Per-run columns from the communication log (batches whose law gives one): traffic_mean
+# (share of the reference stream), messages sent and lost, of each kind of channel.
+TRAFFIC_COLUMNS = ("leader_traffic", "neighbour_traffic", "leader_sent", "leader_lost",
+                   "neighbour_sent", "neighbour_lost")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +74,7 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
     dq0 = np.broadcast_to(scenario.dq0, (n, n_agents, n_dof)).copy()
     seeds = None
     set_q = {"q0": q0, "dq0": dq0}
+    channel_values = {}
     for vary in varies:
         if vary.is_grid:
             values = np.array([p[vary.field] for p in points], dtype=float)
@@ -114,8 +120,14 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
                 raise ScenarioError(f"--vary {f}: the scenario's schedule is "
                                     f"{scenario.schedule.kind!r}, not random-aperiodic")
             seeds = np.round(values).astype(np.int64)
+        elif channel_field(f) is not None:
+            channel_values[f] = values
         if values is not None:
             columns[f] = values
+    law = None
+    if channel_values:  # checked against the law before anything is compiled
+        law = channel_law(varies, channel_values, build_control(scenario), ctl.law,
+                          scenario.t_span) or None
     redrawn = 0
     if any(_draws_q0(v) for v in varies):
         redrawn = _redraw_singular(scenario, varies, q0, rng)
@@ -135,7 +147,7 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
         ends = np.stack([np.pad(a[1], (0, size - a[1].size), constant_values=-np.inf)
                          for a in arrays])
     variation = Variation(q0=q0, dq0=dq0, k=k, lam=lam, c=c, desired_params=params,
-                          work_starts=starts, work_ends=ends)
+                          work_starts=starts, work_ends=ends, law=law)
     return SweepPlan(n_runs=n, columns=columns, variation=variation, redrawn_starts=redrawn)
 
 
@@ -185,7 +197,8 @@ def _agent(i, n, field):
 # --- metrics of a chunk --------------------------------------------------------------------
 def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, np.ndarray]:
     """One value per run: errors after T0, final error, effort, min |det J|, status, by the
-    same computation as a single run's overall metrics (:func:`armsync.metrics.run_summary`).
+    same computation as a single run's overall metrics (:func:`armsync.metrics.run_summary`),
+    and, where the batch has communication logs, the :data:`TRAFFIC_COLUMNS`.
 
     From a batch saved with ``save="metrics"`` (what sweeps use) or, recomputing the errors
     from the joint angles, with ``save="trajectory"``. A run counts the saved instants up to
@@ -199,7 +212,7 @@ def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, 
     last = np.maximum(reached.sum(axis=1) - 1, 0)
     effort_end = np.asarray(batch.effort)[np.arange(err.shape[0]), last]
     summary = run_summary(t, err, det, effort_end, scenario.settle_time, reached)
-    return dict(
+    rows = dict(
         status=np.array([s.code for s in batch.status]),
         status_message=np.array([s.message for s in batch.status]),
         stop_agent=np.array([-1 if s.agent is None else s.agent for s in batch.status]),
@@ -211,6 +224,26 @@ def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, 
         min_manipulability=summary["min_manipulability"],
         passages=np.asarray(batch.passage_counts).sum(axis=1),
     )
+    rows.update(traffic_columns(batch.communication))
+    return rows
+
+
+def traffic_columns(communication) -> dict[str, np.ndarray]:
+    """The :data:`TRAFFIC_COLUMNS` of a batch's per-run logs (``BatchResult.communication``);
+    {} where there are none (mode "stack", a law that gives no log), so a sweep's columns
+    depend on its law and mode only, never on a chunk's runs."""
+    if not communication or all(c is None for c in communication):
+        return {}
+    runs = [None if c is None else c.summary() for c in communication]
+
+    def column(kind, key):
+        return np.array([np.nan if s is None else s[kind][key] for s in runs], dtype=float)
+
+    return dict(leader_traffic=column("leader", "traffic_mean"),
+                neighbour_traffic=column("neighbour", "traffic_mean"),
+                leader_sent=column("leader", "sent"), leader_lost=column("leader", "lost"),
+                neighbour_sent=column("neighbour", "sent"),
+                neighbour_lost=column("neighbour", "lost"))
 
 
 def _errors_from_states(scenario: Scenario, batch, variation: Variation):
@@ -262,6 +295,10 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
     write_json(manifest, summary)
     if len(todo) < n_chunks:
         log(f"resuming: {n_chunks - len(todo)} of {n_chunks} chunks already done")
+        import pyarrow.parquet as pq
+
+        done = next(i for i in range(n_chunks) if i not in todo)
+        job["_columns"] = pq.read_schema(_chunk_path(out, done)).names
     start = time.perf_counter()
     timings = []
     bar = _bar(progress, plan.n_runs, n_chunks - len(todo), chunk_size)
@@ -348,6 +385,7 @@ def _run_chunk(job: dict, index: int, *, scenario: Scenario | None = None,
     frame["compile_s"] = batch.timings["compile_s"]
     frame["chunk_run_s"] = batch.timings["run_s"]
     out = Path(_out_of(job))
+    frame = _conform(frame, job.get("_columns"), out)
     atomic_write(_chunk_path(out, index), lambda tmp: frame.to_parquet(tmp, index=False))
     return dict(runs=hi - lo, compile_s=batch.timings["compile_s"],
                 run_s=batch.timings["run_s"], cores=_cores())
@@ -377,6 +415,20 @@ def _pin_to_core(counter, cores: list[int]) -> None:
 
 def _out_of(job):
     return job["_out"]
+
+
+def _conform(frame, columns, out: Path):
+    """A resumed sweep's new chunk with the columns of the chunks already there: one
+    schema for the whole table. A sweep begun before traffic was recorded keeps its columns
+    (the new chunks leave the TRAFFIC_COLUMNS out); any other difference is refused."""
+    if columns is None or list(frame.columns) == list(columns):
+        return frame
+    extra, missing = set(frame.columns) - set(columns), set(columns) - set(frame.columns)
+    if not missing and extra <= set(TRAFFIC_COLUMNS):
+        return frame[list(columns)]
+    raise ScenarioError(f"{out}: the chunks already there have other columns (this chunk "
+                        f"adds {sorted(extra)}, lacks {sorted(missing)}); choose another --out "
+                        "or remove it")
 
 
 def _join(out: Path, n_chunks: int):

@@ -8,12 +8,21 @@ FIELD is one of
                                                   independently; a distribution)
     agents[I].q0[J], agents[I].dq0[J]            (one joint of one agent)
     schedule.seed                                (random-aperiodic schedules: one per run)
+    control.leader.NAME, control.neighbours.NAME (law = "networked": a parameter of the
+                                                  bank's channels, one value per run; NAME
+                                                  in threshold, relative, period,
+                                                  min_interval, loss, delay, delay_max,
+                                                  quantum, those the bank's send rule uses)
 
 SPEC is a list ``1,2,3`` or ``[1, 2, 3]``, a range ``linspace(A, B, N)`` / ``range(A, B,
 STEP)``, or a distribution ``uniform(A, B)``, ``normal(MEAN, STD)``, ``loguniform(A, B)``
 (drawn ``runs`` times with the sweep's seed), or ``perturb(STD)`` for initial conditions
 (the scenario's value plus normal noise). Lists and ranges combine as a grid (cartesian
 product); distributions are drawn independently for every run of every grid point.
+
+A channel parameter is checked here against its range (period, min_interval > 0; loss in
+[0, 1]; the others >= 0; a distribution's whole support, so ``normal`` is refused) and,
+once the scenario is known, against the law and the bank's rule (:func:`channel_law`).
 """
 
 from __future__ import annotations
@@ -33,6 +42,20 @@ RANGES = ("linspace", "range")
 _INDEXED = re.compile(r"^agents\[(\d+)\]\.(q0|dq0)\[(\d+)\]$")
 _K_INDEXED = re.compile(r"^control\.k\[(\d+)\]$")
 _PARAM = re.compile(r"^desired\.params\.([A-Za-z_]\w*)$")
+_CHANNEL = re.compile(r"^control\.(leader|neighbours)\.([A-Za-z_]\w*)$")
+# The channel parameters a sweep may vary (NetworkedControl.VARIABLE: "BANK.link.NAME").
+CHANNEL_PARAMS = ("threshold", "relative", "period", "min_interval", "loss", "delay",
+                  "delay_max", "quantum")
+# (lower bound, strict, upper bound) of each.
+CHANNEL_RANGES = {"period": (0.0, True, None), "min_interval": (0.0, True, None),
+                  "loss": (0.0, False, 1.0)}
+# What each send rule uses (mirrors armsync.communication.links.Link.from_table).
+NETWORK_PARAMS = ("delay", "delay_max", "loss", "quantum")
+RULE_PARAMS = {"continuous": (), "schedule": (), "periodic": ("period",) + NETWORK_PARAMS,
+               "event": ("threshold", "relative", "min_interval") + NETWORK_PARAMS,
+               "random": ("min_interval",) + NETWORK_PARAMS}
+# As links.TIME_TOL: a delay this much over the spacing is the spacing.
+_TIME_TOL = 1e-9
 SCALAR_FIELDS = ("control.k", "control.lambda", "control.c", "schedule.seed")
 WHOLE_STATE_FIELDS = ("agents.q0", "agents.dq0")
 
@@ -71,6 +94,8 @@ def parse_vary(text: str) -> Vary:
             return Vary(field, values=_range(name, args, text))
         if name in DISTRIBUTIONS:
             _check_distribution(name, args, field, text)
+            if channel_field(field) is not None:
+                _check_channel_distribution(name, args, field, text)
             return Vary(field, distribution=name, arguments=tuple(args))
         raise ScenarioError(f"--vary {text!r}: unknown {name!r}; expected a list, one of "
                             f"{', '.join(RANGES)} or a distribution {', '.join(DISTRIBUTIONS)}")
@@ -80,6 +105,9 @@ def parse_vary(text: str) -> Vary:
     if field in WHOLE_STATE_FIELDS:
         raise ScenarioError(f"--vary {text!r}: {field} sets every joint of every agent; give a "
                             "distribution (uniform, normal, perturb), or vary agents[I].q0[J]")
+    if channel_field(field) is not None:
+        for value in values:
+            _check_range(field, value, text)
     return Vary(field, values=tuple(values))
 
 
@@ -87,10 +115,49 @@ def _check_field(field: str, text: str):
     if (field in SCALAR_FIELDS or field in WHOLE_STATE_FIELDS or _INDEXED.match(field)
             or _K_INDEXED.match(field) or _PARAM.match(field)):
         return
+    channel = _CHANNEL.match(field)
+    if channel and channel.group(2) in CHANNEL_PARAMS:
+        return
+    if channel:
+        raise ScenarioError(
+            f"--vary {text!r}: control.{channel.group(1)}.{channel.group(2)} cannot be varied; "
+            f"expected control.{channel.group(1)}.NAME with NAME one of "
+            f"{', '.join(CHANNEL_PARAMS)}")
     raise ScenarioError(
         f"--vary {text!r}: unknown field {field!r}; expected control.k, control.k[I], "
         "control.lambda, control.c, desired.params.NAME, agents.q0, agents.dq0, "
-        "agents[I].q0[J], agents[I].dq0[J] or schedule.seed")
+        "agents[I].q0[J], agents[I].dq0[J], schedule.seed, or (law = 'networked') "
+        f"control.leader.NAME or control.neighbours.NAME with NAME one of "
+        f"{', '.join(CHANNEL_PARAMS)}")
+
+
+def channel_field(field: str):
+    """``control.leader.threshold`` -> ("leader", "threshold"); else None."""
+    m = _CHANNEL.match(field)
+    return None if m is None or m.group(2) not in CHANNEL_PARAMS else (m.group(1), m.group(2))
+
+
+def _expected(name: str) -> str:
+    low, strict, high = CHANNEL_RANGES.get(name, (0.0, False, None))
+    text = f"{'>' if strict else '>='} {low:g}"
+    return text if high is None else f"in [{low:g}, {high:g}]"
+
+
+def _check_range(field: str, value: float, text: str):
+    name = channel_field(field)[1]
+    low, strict, high = CHANNEL_RANGES.get(name, (0.0, False, None))
+    if (value <= low if strict else value < low) or (high is not None and value > high):
+        raise ScenarioError(f"--vary {text!r}: {name} = {value:g}: expected {_expected(name)}")
+
+
+def _check_channel_distribution(name, args, field, text):
+    """A channel parameter's distribution must stay in its range: all of its support."""
+    if name == "normal":
+        raise ScenarioError(f"--vary {text!r}: {channel_field(field)[1]} must be "
+                            f"{_expected(channel_field(field)[1])}; normal(M, S) is unbounded: "
+                            "give uniform(A, B) or loguniform(A, B)")
+    for value in args:
+        _check_range(field, value, text)
 
 
 def _numbers(inner: str, text: str) -> list[float]:
@@ -181,3 +248,76 @@ def indexed_gain(field: str):
 def param_name(field: str):
     m = _PARAM.match(field)
     return None if m is None else m.group(1)
+
+
+def channel_law(varies: list[Vary], values: dict, law, law_kind: str, t_span
+                ) -> dict[str, np.ndarray]:
+    """The channel parameters among ``varies`` as :class:`armsync.engine.Variation`'s
+    ``law`` mapping (``"BANK.link.NAME"`` -> per-run values, from ``values``), checked
+    against the built ``law``: it must be the networked law (``law_kind`` is the scenario's
+    control.law), the bank's send rule must use the parameter, and each run's delay must not
+    exceed its least time between messages (a channel holds one message in flight, as
+    :meth:`armsync.communication.links.Link.from_table` requires). Varying ``delay`` of a
+    bank with a constant delay (delay_max = delay) varies its delay_max with it."""
+    channel = [v for v in varies if channel_field(v.field) is not None]
+    out: dict[str, np.ndarray] = {}
+    variable = getattr(type(law), "VARIABLE", {})
+    for vary in channel:
+        bank, name = channel_field(vary.field)
+        key = f"{bank}.link.{name}"
+        if key not in variable or not hasattr(law, bank):
+            raise ScenarioError(
+                f"--vary {vary.text()!r}: {vary.field} is a parameter of the channels of "
+                f"law = 'networked' ([control.{bank}]); the scenario's law is {law_kind!r}")
+        rule = getattr(law, bank).link.rule
+        uses = RULE_PARAMS.get(rule, CHANNEL_PARAMS)
+        if name not in uses:
+            what = (f"it uses {', '.join(uses)}" if uses else
+                    "it streams the exact value and uses none of the channel parameters "
+                    "(they apply to send = 'periodic', 'event' or 'random')")
+            raise ScenarioError(f"--vary {vary.text()!r}: control.{bank}.send = {rule!r} does "
+                                f"not use {name}; {what}")
+        out[key] = np.asarray(values[vary.field], dtype=float)
+    for bank in dict.fromkeys(channel_field(v.field)[0] for v in channel):
+        _check_bank(bank, getattr(law, bank).link, out,
+                    {channel_field(v.field)[1]: v.text() for v in channel
+                     if channel_field(v.field)[0] == bank}, t_span)
+    return out
+
+
+def _check_bank(bank: str, link, out: dict, texts: dict, t_span):
+    """Per-run consistency of one bank's varied and fixed parameters (see channel_law)."""
+    n = len(next(iter(out.values())))
+
+    def per_run(name):
+        return out.get(f"{bank}.link.{name}", np.full(n, float(getattr(link, name))))
+
+    delay, delay_max = per_run("delay"), per_run("delay_max")
+    if "delay" in texts and "delay_max" not in texts and float(link.delay_max) == float(
+            link.delay):
+        delay_max = out[f"{bank}.link.delay_max"] = delay.copy()  # a constant delay stays so
+    if np.any(bad := delay_max < delay):
+        r = int(np.argmax(bad))
+        raise ScenarioError(f"--vary {texts.get('delay_max') or texts['delay']!r}: delay_max = "
+                            f"{delay_max[r]:g} s with delay = {delay[r]:g} s: expected "
+                            "delay_max >= delay")
+    if link.rule == "random":
+        low, high = per_run("min_interval"), float(link.max_interval)
+        if np.any(bad := low > high):
+            raise ScenarioError(f"--vary {texts['min_interval']!r}: min_interval = "
+                                f"{low[int(np.argmax(bad))]:g} s: expected <= "
+                                f"control.{bank}.max_interval = {high:g} s")
+    gap = "period" if link.rule == "periodic" else "min_interval"
+    spacing = per_run(gap)
+    blame = (texts.get("delay_max") or texts.get("delay") or texts.get(gap)
+             or next(iter(texts.values())))
+    if np.any(bad := delay_max > spacing + _TIME_TOL):
+        r = int(np.argmax(bad))
+        raise ScenarioError(f"--vary {blame!r}: delay {delay_max[r]:g} s: longer than the least "
+                            f"time between messages of control.{bank} ({gap} = {spacing[r]:g} "
+                            f"s); a channel holds one message in flight: expected delay <= "
+                            f"{gap}")
+    horizon = float(t_span[1]) - float(t_span[0])
+    if np.any(bad := delay_max >= horizon):
+        raise ScenarioError(f"--vary {blame!r}: delay {delay_max[int(np.argmax(bad))]:g} s: "
+                            f"expected shorter than the horizon ({horizon:g} s)")

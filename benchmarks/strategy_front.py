@@ -1,0 +1,132 @@
+"""S3: the error-traffic front of every strategy on 100 random initial conditions.
+
+Design A on the paper's arms, Fig. 2 digraph and x_d (docs/communication.md), the
+neighbours' s_j streamed so that the front is the leader's channel alone; each agent's
+q0 is the paper scenarios' plus a uniform draw in [-0.1, 0.1] rad per joint (seed 0), at
+rest. For each strategy and parameter (one compiled batch per strategy, the parameter and
+the initial conditions varied per member), over the 100 runs: the median, 95th percentile
+and worst of the largest error of any agent for t >= 2 s, and the leader's traffic.
+A run that stops (singular) counts as an infinite error.
+
+    python benchmarks/strategy_front.py [--runs 100] [--t1 6] [--out benchmarks/figures]
+"""
+
+import argparse
+import copy
+import json
+import time
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from armsync.engine import Variation, simulate_batch
+from armsync.scenario import build_control, build_network, load_scenario
+
+SETTLE = 2.0
+FAMILIES = {
+    "hold, periodic": ({"send": "periodic", "predictor": "hold", "period": 0.02},
+                       "leader.link.period", [0.005, 0.01, 0.02]),
+    "2nd order, periodic": ({"send": "periodic", "predictor": "second-order", "period": 0.02},
+                            "leader.link.period", [0.01, 0.02, 0.05, 0.1]),
+    "2nd order, event": ({"send": "event", "predictor": "second-order", "threshold": 1e-4,
+                          "min_interval": 0.001},
+                         "leader.link.threshold", [1e-5, 1e-4, 1e-3, 1e-2]),
+    "1st order, event": ({"send": "event", "predictor": "first-order", "threshold": 1e-4,
+                          "min_interval": 0.001},
+                         "leader.link.threshold", [1e-4, 1e-3, 1e-2]),
+}
+
+
+def base_data(t1):
+    data = tomllib.loads(resources.files("armsync.scenario.builtin")
+                         .joinpath("net-continuous.toml").read_text())
+    data["simulation"]["t1"] = t1
+    return data
+
+
+def front(name, leader, parameter, values, q0s, t1):
+    data = copy.deepcopy(base_data(t1))
+    data["control"]["leader"] = leader
+    scenario = load_scenario(data)
+    runs = len(q0s)
+    law = {parameter: np.repeat(np.asarray(values, float), runs)}
+    q0 = np.tile(q0s, (len(values), 1, 1))
+    start = time.perf_counter()
+    batch = simulate_batch(build_network(scenario), build_control(scenario), scenario.schedule,
+                           scenario.desired, scenario.t_span, Variation(q0=q0, law=law),
+                           q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver,
+                           save="metrics", save_dt=0.01)
+    wall = time.perf_counter() - start
+    after = batch.t >= SETTLE
+    out = []
+    for k, value in enumerate(values):
+        members = range(k * runs, (k + 1) * runs)
+        errors = np.array([batch.error[r][after].max() if batch.status[r].ok else np.inf
+                           for r in members])
+        traffic = np.array([batch.communication[r].summary()["leader"]["traffic_mean"]
+                            for r in members])
+        out.append(dict(strategy=name, parameter=parameter, value=value,
+                        ok=int(sum(batch.status[r].ok for r in members)),
+                        error_median=float(np.median(errors)),
+                        error_p95=float(np.percentile(errors, 95)),
+                        error_worst=float(errors.max()),
+                        worst_run=int(np.argmax(errors)),
+                        traffic_median=float(np.median(traffic)),
+                        traffic_max=float(traffic.max())))
+        r = out[-1]
+        print(f"{name:22} {parameter.split('.')[-1]}={value:<8g} ok {r['ok']:3d}/{runs} "
+              f"traffic {r['traffic_median']:7.2%} error median {r['error_median']:.3g} "
+              f"p95 {r['error_p95']:.3g} worst {r['error_worst']:.3g} m", flush=True)
+    print(f"  ({len(values) * runs} runs in {wall:.0f} s)", flush=True)
+    return out
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--runs", type=int, default=100)
+    parser.add_argument("--t1", type=float, default=6.0)
+    parser.add_argument("--out", default="benchmarks/figures")
+    parser.add_argument("--only", nargs="*", help="strategy families to run")
+    args = parser.parse_args()
+    scenario = load_scenario(base_data(args.t1))
+    rng = np.random.default_rng(0)
+    q0s = scenario.q0[None] + rng.uniform(-0.1, 0.1, (args.runs, *scenario.q0.shape))
+    rows = []
+    for name, (leader, parameter, values) in FAMILIES.items():
+        if args.only and name not in args.only:
+            continue
+        rows += front(name, leader, parameter, values, q0s, args.t1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "strategy_front.json").write_text(json.dumps(rows, indent=1))
+    draw(rows, out / "strategy_front.png")
+    print(f"wrote {out / 'strategy_front.json'} and {out / 'strategy_front.png'}")
+
+
+def draw(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    for name in dict.fromkeys(r["strategy"] for r in rows):
+        mine = [r for r in rows if r["strategy"] == name]
+        x = [r["traffic_median"] for r in mine]
+        line, = ax.plot(x, [r["error_median"] for r in mine], "o-", label=f"{name}: median")
+        ax.plot(x, [r["error_p95"] for r in mine], "s--", color=line.get_color(),
+                label=f"{name}: 95th pct")
+        ax.plot(x, [r["error_worst"] for r in mine], "x:", color=line.get_color())
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axhline(0.01, color="0.5", lw=0.8)
+    ax.set_xlabel("leader traffic (share of the 1 kHz stream)")
+    ax.set_ylabel("max ||x_i - x_d||, t >= 2 s [m]")
+    ax.set_title("Error-traffic front, 100 initial conditions (x: worst)")
+    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=7)
+    fig.savefig(path, dpi=150)
+
+
+if __name__ == "__main__":
+    main()
