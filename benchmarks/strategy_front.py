@@ -9,6 +9,7 @@ and worst of the largest error of any agent for t >= 2 s, and the leader's traff
 A run that stops (singular) counts as an infinite error.
 
     python benchmarks/strategy_front.py [--runs 100] [--t1 6] [--out benchmarks/figures]
+    (or in parts: --only FAMILY ... --out DIR, then --merge DIR ... --out benchmarks/figures)
 """
 
 import argparse
@@ -89,7 +90,17 @@ def main():
     parser.add_argument("--t1", type=float, default=6.0)
     parser.add_argument("--out", default="benchmarks/figures")
     parser.add_argument("--only", nargs="*", help="strategy families to run")
+    parser.add_argument("--merge", nargs="*", help="folders of partial runs to draw together")
     args = parser.parse_args()
+    out = Path(args.out)
+    if args.merge:
+        rows = [r for folder in args.merge
+                for r in json.loads((Path(folder) / "strategy_front.json").read_text())]
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "strategy_front.json").write_text(json.dumps(rows, indent=1))
+        draw(rows, out / "strategy_front.png")
+        print(f"wrote {out / 'strategy_front.json'} and {out / 'strategy_front.png'}")
+        return
     scenario = load_scenario(base_data(args.t1))
     rng = np.random.default_rng(0)
     q0s = scenario.q0[None] + rng.uniform(-0.1, 0.1, (args.runs, *scenario.q0.shape))
@@ -98,7 +109,6 @@ def main():
         if args.only and name not in args.only:
             continue
         rows += front(name, leader, parameter, values, q0s, args.t1)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "strategy_front.json").write_text(json.dumps(rows, indent=1))
     draw(rows, out / "strategy_front.png")

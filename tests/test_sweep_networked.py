@@ -124,6 +124,7 @@ def test_the_values_reach_the_law_and_a_constant_delay_stays_constant():
     (None, "control.leader.loss=0.5,1.5",
      r"control.leader.loss=0.5,1.5'.*loss = 1.5: expected in \[0, 1\]"),
     (None, "control.leader.period=0,0.1", r"control.leader.period=0,0.1'.*expected > 0"),
+    (None, "control.leader.quantum=linspace(-1, 1, 3)", r"quantum = -1: expected >= 0"),
     (None, "control.leader.loss=normal(0.1, 0.01)", r"loss=normal.*normal\(M, S\) is unbounded"),
     (None, "control.leader.min_interval=uniform(0, 0.1)", r"min_interval = 0: expected > 0"),
     ('send = "periodic"\nperiod = 0.05', "control.leader.threshold=0.01,0.02",

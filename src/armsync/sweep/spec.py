@@ -91,7 +91,11 @@ def parse_vary(text: str) -> Vary:
         name, inner = call.group(1), call.group(2)
         args = _numbers(inner, text)
         if name in RANGES:
-            return Vary(field, values=_range(name, args, text))
+            values = _range(name, args, text)
+            if channel_field(field) is not None:
+                for value in values:
+                    _check_range(field, value, text)
+            return Vary(field, values=values)
         if name in DISTRIBUTIONS:
             _check_distribution(name, args, field, text)
             if channel_field(field) is not None:
