@@ -3,17 +3,17 @@
 Design A on the paper's arms, Fig. 2 digraph and x_d (docs/communication.md), the
 neighbours' s_j streamed so that the front is the leader's channel alone; each agent's
 q0 is the paper scenarios' plus a uniform draw in [-0.1, 0.1] rad per joint (seed 0), at
-rest. For each strategy and parameter (one compiled batch per strategy, the parameter and
-the initial conditions varied per member), over the 100 runs: the median, 95th percentile
-and worst of the largest error of any agent for t >= 2 s, and the leader's traffic.
-A run that stops (singular) counts as an infinite error.
+rest; 4 s (errors for t >= 2 s). For each strategy and parameter, over the 100 runs: the
+median, 95th percentile and worst of the largest error of any agent for t >= 2 s, and the
+leader's traffic. A run that stops (singular) counts as an infinite error.
 
-    python benchmarks/strategy_front.py [--runs 100] [--t1 6] [--out benchmarks/figures]
+    python benchmarks/strategy_front.py [--runs 100] [--t1 4] [--out benchmarks/figures]
     (or in parts: --only FAMILY ... --out DIR, then --merge DIR ... --out benchmarks/figures)
 """
 
 import argparse
 import copy
+import dataclasses
 import json
 import time
 import tomllib
@@ -22,21 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
-from armsync.engine import Variation, simulate_batch
-from armsync.scenario import build_control, build_network, load_scenario
+from armsync.scenario import load_scenario, run_scenario
 
 SETTLE = 2.0
 FAMILIES = {
     "hold, periodic": ({"send": "periodic", "predictor": "hold", "period": 0.02},
-                       "leader.link.period", [0.005, 0.01, 0.02]),
+                       "leader.link.period", [0.005, 0.02]),
     "2nd order, periodic": ({"send": "periodic", "predictor": "second-order", "period": 0.02},
-                            "leader.link.period", [0.01, 0.02, 0.05, 0.1]),
+                            "leader.link.period", [0.01, 0.02, 0.05]),
     "2nd order, event": ({"send": "event", "predictor": "second-order", "threshold": 1e-4,
                           "min_interval": 0.001},
-                         "leader.link.threshold", [1e-5, 1e-4, 1e-3, 1e-2]),
+                         "leader.link.threshold", [1e-5, 1e-4, 1e-3]),
     "1st order, event": ({"send": "event", "predictor": "first-order", "threshold": 1e-4,
                           "min_interval": 0.001},
-                         "leader.link.threshold", [1e-4, 1e-3, 1e-2]),
+                         "leader.link.threshold", [1e-4, 1e-3]),
 }
 
 
@@ -48,46 +47,47 @@ def base_data(t1):
 
 
 def front(name, leader, parameter, values, q0s, t1):
-    data = copy.deepcopy(base_data(t1))
-    data["control"]["leader"] = leader
-    scenario = load_scenario(data)
-    runs = len(q0s)
-    law = {parameter: np.repeat(np.asarray(values, float), runs)}
-    q0 = np.tile(q0s, (len(values), 1, 1))
-    start = time.perf_counter()
-    batch = simulate_batch(build_network(scenario), build_control(scenario), scenario.schedule,
-                           scenario.desired, scenario.t_span, Variation(q0=q0, law=law),
-                           q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver,
-                           save="metrics", save_dt=0.01)
-    wall = time.perf_counter() - start
-    after = batch.t >= SETTLE
+    """One strategy at each parameter value over the initial conditions ``q0s``, run by run
+    (one compiled program for all: the parameter and q0 are values, not shapes).
+
+    Not as one vmapped batch: a batch steps its members in lockstep, and members whose
+    messages fall at different instants restart at each other's events; 8 members took 87 s
+    that way against about 2 s each alone on this machine."""
+    key = parameter.split(".")[-1]
     out = []
-    for k, value in enumerate(values):
-        members = range(k * runs, (k + 1) * runs)
-        errors = np.array([batch.error[r][after].max() if batch.status[r].ok else np.inf
-                           for r in members])
-        traffic = np.array([batch.communication[r].summary()["leader"]["traffic_mean"]
-                            for r in members])
-        out.append(dict(strategy=name, parameter=parameter, value=value,
-                        ok=int(sum(batch.status[r].ok for r in members)),
-                        error_median=float(np.median(errors)),
+    for value in values:
+        data = copy.deepcopy(base_data(t1))
+        data["control"]["leader"] = dict(leader, **{key: value})
+        scenario = load_scenario(data)
+        start = time.perf_counter()
+        errors, traffic, ok = [], [], 0
+        for q0 in q0s:
+            result = run_scenario(dataclasses.replace(scenario, q0=np.asarray(q0)))
+            after = result.t >= SETTLE
+            ok += result.status.ok
+            errors.append(float(np.max(result.error[after])) if result.status.ok
+                          else np.inf)
+            traffic.append(result.communication.summary()["leader"]["traffic_mean"])
+        errors, traffic = np.array(errors), np.array(traffic)
+        wall = time.perf_counter() - start
+        out.append(dict(strategy=name, parameter=parameter, value=value, ok=int(ok),
+                        runs=len(q0s), error_median=float(np.median(errors)),
                         error_p95=float(np.percentile(errors, 95)),
-                        error_worst=float(errors.max()),
-                        worst_run=int(np.argmax(errors)),
+                        error_worst=float(errors.max()), worst_run=int(np.argmax(errors)),
                         traffic_median=float(np.median(traffic)),
-                        traffic_max=float(traffic.max())))
+                        traffic_max=float(traffic.max()), wall_s=wall))
         r = out[-1]
-        print(f"{name:22} {parameter.split('.')[-1]}={value:<8g} ok {r['ok']:3d}/{runs} "
+        print(f"{name:22} {key}={value:<8g} ok {r['ok']:3d}/{len(q0s)} "
               f"traffic {r['traffic_median']:7.2%} error median {r['error_median']:.3g} "
-              f"p95 {r['error_p95']:.3g} worst {r['error_worst']:.3g} m", flush=True)
-    print(f"  ({len(values) * runs} runs in {wall:.0f} s)", flush=True)
+              f"p95 {r['error_p95']:.3g} worst {r['error_worst']:.3g} m ({wall:.0f} s)",
+              flush=True)
     return out
 
 
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=100)
-    parser.add_argument("--t1", type=float, default=6.0)
+    parser.add_argument("--t1", type=float, default=4.0)
     parser.add_argument("--out", default="benchmarks/figures")
     parser.add_argument("--only", nargs="*", help="strategy families to run")
     parser.add_argument("--merge", nargs="*", help="folders of partial runs to draw together")

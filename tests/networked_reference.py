@@ -24,10 +24,17 @@ class Link:
     (receiver, message number) lost."""
 
     def __init__(self, rule="continuous", predictor="hold", period=None, threshold=0.0,
-                 relative=0.0, min_interval=1e-3, delay=0.0, drop=()):
+                 relative=0.0, min_interval=1e-3, delay=0.0, drop=(), beta=1.0, theta=1.0,
+                 eta0=0.0, bound=None):
         self.rule, self.predictor, self.period = rule, predictor, period
+        # "dynamic": eta' = -beta eta + budget, send at eta + theta budget = 0; "self": the
+        # next send after t at t + max(min_interval, ((p+1)! budget / bound)^(1/(p+1))).
+        self.beta, self.theta, self.eta0, self.bound = beta, theta, eta0, bound
         self.threshold, self.relative, self.min_interval = threshold, relative, min_interval
         self.delay, self.drop = delay, set(drop)
+
+
+ORDER = {"hold": 0, "first-order": 1, "second-order": 2}
 
 
 def predict(predictor, payload, stamp, t, dim):
@@ -35,25 +42,37 @@ def predict(predictor, payload, stamp, t, dim):
     if predictor == "hold":
         return x, np.zeros(dim)
     v = payload[dim:2 * dim]
-    return x + v * (t - stamp), v
+    if predictor == "first-order":
+        return x + v * (t - stamp), v
+    a = payload[2 * dim:3 * dim]
+    tau = t - stamp
+    return x + v * tau + a * tau**2 / 2, v + a * tau
 
 
 class Reference:
     """N arms, adjacency ``adjacency[i, j]`` = a_ij (j -> i), law "networked" with rest on."""
 
     def __init__(self, robots, adjacency, *, k, pinned, lam, c, xd, dxd, leader: Link,
-                 neighbours: Link, sample_period=None, torque_limit=None):
+                 neighbours: Link, sample_period=None, torque_limit=None, ddxd=None,
+                 impulses=None, continuous_torque=True, model_robots=None):
         self.arms = PaperNetwork(robots, np.zeros((len(robots),) * 2), k=k, pinned=pinned,
                                  lam=lam, c=c, xd=xd, dxd=dxd)
         self.A = np.asarray(adjacency, dtype=float)
         self.n = len(robots)
         self.k, self.pinned = np.asarray(k, float), np.asarray(pinned, float)
         self.lam, self.c = lam, c
-        self.xd, self.dxd = xd, dxd
+        self.xd, self.dxd, self.ddxd = xd, dxd, ddxd
         self.leader, self.neighbours = leader, neighbours
         self.edges = [(j, i) for i in range(self.n) for j in range(self.n) if self.A[i, j]]
         # Sampled-data control: torques computed at t0 + k h and held (zero-order hold).
         self.sample_period, self.torque_limit = sample_period, torque_limit
+        # Impulses (period, gain, coupling): dq_i += -gain b_i s_i
+        # + coupling sum_j a_ij (s^_ij - s_i) at t0 + k period.
+        self.impulses, self.continuous_torque = impulses, continuous_torque
+        # The controller's kinematic model of the arms (x_i and J_i), if not the plant.
+        self.model = self.arms if model_robots is None else PaperNetwork(
+            model_robots, np.zeros((len(robots),) * 2), k=k, pinned=pinned, lam=lam, c=c,
+            xd=xd, dxd=dxd)
 
     # -- what the agents use ---------------------------------------------------------------
     def desired_used(self, t):
@@ -66,7 +85,7 @@ class Reference:
     def sliding(self, t, y):
         q = y[:2 * self.n].reshape(self.n, 2)
         dq = y[2 * self.n:4 * self.n].reshape(self.n, 2)
-        x, jac = self.arms.kinematics(q)
+        x, jac = self.model.kinematics(q)
         xh, dxh = self.desired_used(t)
         e = x - xh
         de = np.einsum("nij,nj->ni", jac, dq) - dxh
@@ -93,6 +112,8 @@ class Reference:
         q = y[:2 * self.n].reshape(self.n, 2)
         dq = y[2 * self.n:4 * self.n].reshape(self.n, 2)
         coupling, u = self.held if self.sample_period else self.torques(t, y)
+        if not self.continuous_torque:
+            coupling, u = np.zeros_like(coupling), np.zeros_like(u)
         th1, th2, th3 = self.arms.th.T
         c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
         mass = np.empty((self.n, 2, 2))
@@ -102,20 +123,42 @@ class Reference:
         cdq = np.stack([-th2 * s2 * (2 * dq[:, 0] * dq[:, 1] + dq[:, 1] ** 2),
                         th2 * s2 * dq[:, 0] ** 2], axis=1)
         ddq = np.linalg.solve(mass, (coupling + u - cdq)[..., None])[..., 0]
-        return np.concatenate([dq.ravel(), ddq.ravel()])
+        out = [dq.ravel(), ddq.ravel()]
+        if self.leader.rule == "dynamic":
+            out.append([-self.leader.beta * y[-1] + self.leader_budget(t)])
+        return np.concatenate(out)
 
     # -- the channels ----------------------------------------------------------------------
     def leader_payload(self, t):
         if self.leader.predictor == "hold":
             return self.xd(t).copy()
-        return np.concatenate([self.xd(t), self.dxd(t)])
+        if self.leader.predictor == "first-order":
+            return np.concatenate([self.xd(t), self.dxd(t)])
+        return np.concatenate([self.xd(t), self.dxd(t), self.ddxd(t)])
+
+    def leader_budget(self, t):
+        lead = self.leader
+        guess = predict(lead.predictor, self.lead_sent[0], self.lead_sent[1], t, 2)[0]
+        return (lead.threshold + lead.relative * np.linalg.norm(self.xd(t))
+                - np.linalg.norm(self.xd(t) - guess))
+
+    def self_wait(self, t):
+        lead = self.leader
+        p = ORDER[lead.predictor]
+        budget = lead.threshold + lead.relative * np.linalg.norm(self.xd(t))
+        return max(lead.min_interval,
+                   (np.prod(np.arange(1, p + 2)) * budget / lead.bound) ** (1 / (p + 1)))
 
     def send_functions(self):
         """[(name, g(t, y))]: each send or arrival's event function, now."""
         out = []
         lead, nb = self.leader, self.neighbours
-        if lead.rule == "periodic":
+        if lead.rule in ("periodic", "self"):
             out.append(("leader", lambda t, y: t - self.lead_next))
+        elif lead.rule == "dynamic":
+            out.append(("leader", lambda t, y: min(
+                -(y[-1] + lead.theta * self.leader_budget(t)),
+                t - self.lead_sent[1] - lead.min_interval)))
         elif lead.rule == "event":
             def g(t, y):
                 guess = predict(lead.predictor, self.lead_sent[0], self.lead_sent[1], t, 2)[0]
@@ -141,15 +184,20 @@ class Reference:
                 out.append((("arrive-nb", edge), lambda t, y, ta=flight[2]: t - ta))
         if self.sample_period:
             out.append(("sample", lambda t, y: t - self.next_sample))
+        if self.impulses:
+            out.append(("impulse", lambda t, y: t - self.next_impulse))
         return out
 
     def run(self, q0, dq0, t0, t1):
         """(final q, messages: list of (channel name, send time, arrival time or None))."""
         self.lead_sent = (self.leader_payload(t0), t0)
         self.lead_count, self.lead_next = 0, t0 + (self.leader.period or 0.0)
+        if self.leader.rule == "self":
+            self.lead_next = t0 + self.self_wait(t0)
         self.heard_lead = [self.lead_sent] * self.n
         self.flight_lead = [None] * self.n
-        y = np.concatenate([np.ravel(q0), np.ravel(dq0)])
+        y = np.concatenate([np.ravel(q0), np.ravel(dq0)]
+                           + ([[self.leader.eta0]] if self.leader.rule == "dynamic" else []))
         s0 = self.sliding(t0, y)[0]
         self.nb_sent = [(s0[j].copy(), t0) for j in range(self.n)]
         self.nb_count = [0] * self.n
@@ -160,6 +208,8 @@ class Reference:
         if self.sample_period:
             self.held = self.torques(t0, y)
             self.next_sample = t0 + self.sample_period
+        if self.impulses:
+            self.next_impulse = t0 + self.impulses[0]
         t = t0
         while True:
             named = self.send_functions()
@@ -174,7 +224,7 @@ class Reference:
             t, y = sol.t[-1], sol.y[:, -1]
             if sol.status != 1:
                 return y[:2 * self.n].reshape(self.n, 2), self.messages
-            self.apply(t, y)
+            y = self.apply(t, y)
 
     def apply(self, t, y):
         """Arrivals, then the leader's sends, then the agents' (with s from the new x^_d)."""
@@ -191,9 +241,21 @@ class Reference:
             self.lead_count += 1
             payload = self.leader_payload(t)
             self.lead_sent = (payload, t)
-            self.lead_next = self.lead_next + (self.leader.period or 0.0)
+            self.lead_next = (t + self.self_wait(t) if self.leader.rule == "self"
+                              else self.lead_next + (self.leader.period or 0.0))
             for i in range(self.n):
                 self.deliver("leader", i, payload, t, self.lead_count, self.leader)
+        if self.impulses and t - self.next_impulse >= -REACHED:
+            period, gain, coupling = self.impulses
+            s = self.sliding(t, y)[0]
+            heard = {edge: s[edge[0]] if self.neighbours.rule == "continuous"
+                     else self.heard_edge[edge][0] for edge in self.edges}
+            jump = -gain * self.pinned[:, None] * s
+            for (j, i) in self.edges:
+                jump[i] += coupling * self.A[i, j] * (heard[(j, i)] - s[i])
+            y = y.copy()
+            y[2 * self.n:4 * self.n] += jump.ravel()
+            self.next_impulse += period
         funcs = dict(self.send_functions())
         s = self.sliding(t, y)[0]
         for j in range(self.n):
@@ -208,6 +270,7 @@ class Reference:
         if self.sample_period and t - self.next_sample >= -REACHED:
             self.held = self.torques(t, y)  # with what the channels now hold
             self.next_sample += self.sample_period
+        return y
 
     def deliver(self, bank, who, payload, t, number, link: Link):
         receiver = who + 1 if bank == "leader" else (who[0] + 1, who[1] + 1)

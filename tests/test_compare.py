@@ -96,8 +96,9 @@ def test_compare_exits_0_and_prints_one_row_per_scenario(compared):
         assert int(cells[7]) == round(row["messages_sent"])
         assert int(cells[8]) == round(row["messages_lost"])
         assert float(cells[9]) == pytest.approx(row["control_effort"], rel=1e-3)
-    # x_d every 0.05 s to each of 3 agents (message 0 at t0 and 30 more), s_j streamed.
-    assert rows[0][5:9] == ["2.07", "100", "6093", "0"]
+    # x_d every 0.05 s to each of 3 agents (message 0 at t0 and 29 more: none at t1), s_j
+    # streamed.
+    assert rows[0][5:9] == ["2", "100", "6090", "0"]
     assert f"wrote {out / 'compare.json'} and {out / 'compare.png'}" in stdout
     assert "running leader-periodic" in stderr and "running leader-event" in stderr
 
@@ -132,18 +133,20 @@ def test_compare_json_holds_the_rows_and_each_runs_metrics(compared):
         assert row["traffic"] == {"leader": s["leader"]["traffic_mean"],
                                   "neighbour": s["neighbour"]["traffic_mean"]}
     per = {c["channel"]: c for c in periodic["metrics"]["communication"]["channels"]}
-    assert per["leader->3"]["sent"] == 1 + round(T1 / PERIOD)
+    assert per["leader->3"]["sent"] == round(T1 / PERIOD)  # message 0, none at t1
     assert per["1->2"]["streamed_s"] == T1
     # Event-triggered, the leader sends far less than every 0.05 s.
     assert event["traffic"]["leader"] < periodic["traffic"]["leader"]
     assert event["messages_sent"] < periodic["messages_sent"]
 
 
-def test_compare_writes_one_png(compared):
+def test_compare_writes_one_png_and_the_messages_of_each_run(compared):
     _, _, _, out = compared
-    assert sorted(p.name for p in out.iterdir()) == ["compare.json", "compare.png"]
-    head = (out / "compare.png").read_bytes()[:8]
-    assert head == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in out.iterdir()) == [
+        "compare.json", "compare.png", "leader-event-messages.png",
+        "leader-periodic-messages.png"]
+    for name in ("compare.png", "leader-event-messages.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_compare_with_a_stopped_run_exits_1_and_keeps_one_settle_time(files, tmp_path):

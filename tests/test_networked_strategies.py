@@ -149,3 +149,36 @@ def test_a_batch_varies_a_threshold_and_keeps_each_runs_messages():
                                    single.communication.messages["sent"], rtol=0,
                                    atol=1e-9)  # the bisection's tolerance (2e-10 s seen)
     assert batch.communication[1].sent[0] > batch.communication[0].sent[0]
+
+
+def test_the_guaranteed_minimum_inter_event_time_holds():
+    """Taylor's bound for the event rule: no two leader messages closer than
+    sqrt(2 a / D_2) for a first-order predictor; the run reports it beside the measured
+    least gap, which it must not exceed (and here nearly meets: the bound is tight)."""
+    text = scenario_text('send = "event"\nthreshold = 0.002\nmin_interval = 0.001\n'
+                         'predictor = "first-order"')
+    leader = run_scenario(load_scenario(tomllib.loads(text))).communication.summary()["leader"]
+    bound = leader["guarantees"]["min_interval_guaranteed"]
+    assert bound > 0.001  # the Taylor part, not the dwell, sets it
+    assert leader["least_gap_s"] >= bound - 1e-9
+    assert leader["least_gap_s"] <= 1.01 * bound
+
+
+def test_a_send_due_at_t1_is_not_sent_and_the_run_ends_at_t1():
+    """Samples every 0.05 s over [0, 2]: the one due at t1 = 2.0 changes nothing integrated,
+    so it is not sent, and the run still ends at t1 with its last saved instant there
+    (single runs and batch members alike)."""
+    from armsync.engine import Variation, simulate_batch
+    from armsync.scenario import build_control, build_network
+
+    text = scenario_text('send = "periodic"\nperiod = 0.05').replace("t1 = 2.01", "t1 = 2.0")
+    scenario = load_scenario(tomllib.loads(text))
+    single = run_scenario(scenario)
+    assert single.status.ok and single.t[-1] == 2.0
+    np.testing.assert_array_equal(single.communication.sent[:3], 40)  # 0, 0.05, ..., 1.95
+    batch = simulate_batch(build_network(scenario), build_control(scenario),
+                           scenario.schedule, scenario.desired, scenario.t_span,
+                           Variation(q0=np.stack([scenario.q0, scenario.q0])),
+                           q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver,
+                           save="metrics")
+    assert np.all(batch.t_end == 2.0) and not np.isnan(batch.error).any()

@@ -520,6 +520,21 @@ BAD = [
     ("link-stream-with-loss", [NETWORKED, ("control.leader", {"send": "continuous",
                                                                "loss": 0.1})],
      "control.leader", "streams"),
+    ("link-dynamic-needs-beta", [NETWORKED, ("control.leader", {
+        "send": "dynamic", "threshold": 0.01, "theta": 1.0})], "control.leader.beta",
+     "missing"),
+    ("link-self-not-for-neighbours", [NETWORKED, ("control.neighbours", {
+        "send": "self", "threshold": 0.01})], "control.neighbours.send", "expected one of"),
+    ("link-burst-probability", [NETWORKED, ("control.leader", {
+        "send": "periodic", "period": 0.1, "burst": {"enter": 1.5, "leave": 0.5}})],
+     "control.leader.burst.enter", "<= 1"),
+    ("link-burst-needs-leave", [NETWORKED, ("control.leader", {
+        "send": "periodic", "period": 0.1, "burst": {"enter": 0.1}})],
+     "control.leader.burst.leave", "missing"),
+    ("model-unknown-robot", [NETWORKED, ("control.model", {"arm_z": {"link_lengths": [1, 1]}})],
+     "control.model.arm_z", "no such robot"),
+    ("model-bad-length", [NETWORKED, ("control.model", {"arm_a": {"link_lengths": [-1.5, 1.2]}})],
+     "control.model.arm_a.link_lengths", "> 0"),
     ("networked-rest-mode", [NETWORKED, ("control.rest", "sometimes")], "control.rest",
      "off"),
     ("exosystem-unstable", [("desired", {"kind": "exosystem", "S": [[0.1, 0.0], [0.0, 0.0]],

@@ -95,7 +95,10 @@ def _parser():
                      help="what to vary: a list (1,2,3), linspace(A,B,N), range(A,B,STEP), "
                           "uniform(A,B), normal(M,S), loguniform(A,B), perturb(S); fields "
                           "control.k, control.k[I], control.lambda, control.c, "
-                          "desired.params.NAME, agents.q0, agents[I].q0[J], schedule.seed")
+                          "desired.params.NAME, agents.q0, agents[I].q0[J], schedule.seed, "
+                          "control.leader.NAME and control.neighbours.NAME (law = "
+                          "'networked': threshold, relative, period, min_interval, loss, "
+                          "delay, delay_max, quantum)")
     bat.add_argument("--runs", type=int, default=1,
                      help="runs per grid point (distributions are drawn for each)")
     bat.add_argument("--seed", type=int, default=0, help="seed of the random draws")

@@ -194,3 +194,73 @@ def plot_reproduction(result_by_name: Mapping[str, Result], out_dir) -> list[Pat
         written.append(plot_paths(result, out_dir / f"{name}-paths.png", title=title))
         written.append(plot_error_panels(result, out_dir / f"{name}-errors.png", title=title))
     return written
+
+
+def plot_compare(items, path, *, settle_time: float) -> Path:
+    """Two panels on a shared time axis: max_i ||x_i - x_d|| (log y) and cumulative
+    messages (log y) of each (label, result, (t, messages) or None) in ``items`` (``armsync
+    compare``); T0 dashed."""
+    fig, (ax_err, ax_msg) = _figure(2, 1, figsize=(7.6, 7.2))
+    ax_msg.sharex(ax_err)
+    errors = []
+    # Scenarios with the same channels and schedule send the same: the styles keep both seen.
+    styles = ("-", "--", ":", "-.")
+    for n, (label, result, cum) in enumerate(items):
+        err = np.max(result.error, axis=1)
+        errors.append(err)
+        text = label if result.status.ok else (f"{label} (stopped at t = {result.status.t:.4g}"
+                                               f" s: {result.status.code})")
+        (line,) = ax_err.plot(result.t, np.maximum(err, LOG_FLOOR), lw=1.3, label=text)
+        if not result.status.ok and result.t.size:
+            ax_err.plot(result.t[-1], max(err[-1], LOG_FLOOR), "x", color="red", ms=9, mew=2,
+                        zorder=5)
+        if cum is not None:
+            ax_msg.plot(*cum, lw=1.3, color=line.get_color(), ls=styles[n % len(styles)],
+                        drawstyle="steps-post", label=label)
+    _log_axis(ax_err, np.concatenate(errors) if errors else np.zeros(0))
+    for ax in (ax_err, ax_msg):
+        ax.axvline(settle_time, color="0.4", lw=1, ls="--",
+                   label=f"T0 = {settle_time:g} s" if ax is ax_err else None)
+        ax.grid(True, alpha=0.3)
+    ax_err.set(ylabel=r"$\max_i \|x_i(t) - x_d(t)\|$ [m]",
+               title="Tracking error, worst agent")
+    ax_msg.set_yscale("log", nonpositive="mask")
+    ax_msg.set(xlabel="t [s]", ylabel="messages sent (cumulative)",
+               title="Communication (a streamed channel: rate x time streamed)")
+    ax_err.legend(fontsize="small")
+    if ax_msg.lines:
+        ax_msg.legend(fontsize="small")
+    return _save(fig, path)
+
+
+def plot_messages(result: Result, path, *, title=None, bin_s: float = 0.1) -> Path:
+    """Per-agent errors (log) with the send instants of the leader's and the neighbours'
+    messages marked below the curves, and the traffic over time (messages per second per
+    channel, in bins of ``bin_s``), for a run with a message log."""
+    log = result.communication
+    fig, (ax_err, ax_rate) = _figure(2, 1, figsize=(7.6, 6.4))
+    ax_rate.sharex(ax_err)
+    _draw_errors(ax_err, result, log=True)
+    kinds = [c.kind for c in log.channels]
+    sent, channel = log.messages["sent"], log.messages["channel"]
+    low = ax_err.get_ylim()[0]
+    edges = np.arange(result.t_span[0], result.t[-1] + bin_s, bin_s)
+    for kind, marker, color in (("leader", "|", "black"), ("neighbour", "|", "tab:gray")):
+        mine = np.isin(channel, [k for k, c in enumerate(kinds) if c == kind])
+        times = np.unique(sent[mine])
+        if times.size:
+            ax_err.plot(times, np.full(times.size, low * (3 if kind == "leader" else 1.5)),
+                        marker, color=color, ms=6, ls="none", label=f"{kind} sends")
+        count, _ = np.histogram(sent[mine], bins=edges)
+        n = max(1, sum(c == kind for c in kinds))
+        ax_rate.step(edges[:-1], count / bin_s / n, where="post", color=color,
+                     label=f"{kind} (per channel)")
+    ax_err.set(xlim=(result.t_span[0], result.t[-1]))
+    ax_err.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.01, 0.5))
+    ax_err.set_title(title or result.metadata.get("scenario") or "messages")
+    ax_rate.axhline(log.rate, color="0.6", lw=0.8, ls="--", label=f"{log.rate:g} Hz stream")
+    ax_rate.set_yscale("log", nonpositive="mask")
+    ax_rate.set(xlabel="t [s]", ylabel="messages / s")
+    ax_rate.grid(True, alpha=0.3)
+    ax_rate.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.01, 0.5))
+    return _save(fig, path)

@@ -21,7 +21,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from armsync.communication import predictors
-from armsync.communication.links import TIME_TOL, Link
+from armsync.communication.links import TIME_TOL, TIMED, Link
 
 # What each send does on a receiver channel, as kept in the message log.
 NOTHING, DELIVERED, IN_FLIGHT, LOST = 0, 1, 2, 3
@@ -33,7 +33,8 @@ TRIGGER_TOL = 1e-9
 def fields(n_senders: int, n_channels: int, payload: int):
     """(name, shape) of a bank's state, in order."""
     return (("sent", (n_senders, payload)), ("sent_t", (n_senders,)),
-            ("count", (n_senders,)), ("next_t", (n_senders,)),
+            ("count", (n_senders,)), ("next_t", (n_senders,)), ("eta", (n_senders,)),
+            ("bad", (n_channels,)),
             ("heard", (n_channels, payload)), ("heard_t", (n_channels,)),
             ("flight", (n_channels, payload)), ("flight_t", (n_channels,)),
             ("flight_at", (n_channels,)), ("delivered", (n_channels,)),
@@ -92,10 +93,14 @@ class Bank(eqx.Module):
         t = jnp.full((cs,), t0)
         link = self.link
         # Samples at t0 + offset + k period; one at t0 itself is message 0.
-        first = (t + jnp.where(link.offset > 0, link.offset, link.period)
-                 if link.rule == "periodic" else link.next_after(t, jnp.arange(cs),
-                                                                 jnp.zeros(cs)))
+        if link.rule == "periodic":
+            first = t + jnp.where(link.offset > 0, link.offset, link.period)
+        elif link.rule == "self":
+            first = t + link.self_interval(self._size(payload))
+        else:
+            first = link.next_after(t, jnp.arange(cs), jnp.zeros(cs))
         return dict(sent=payload, sent_t=t, count=jnp.zeros(cs), next_t=first,
+                    eta=jnp.full((cs,), 1.0) * link.eta0, bad=jnp.zeros(cr),
                     heard=payload[self.source], heard_t=jnp.full((cr,), t0),
                     flight=jnp.zeros((cr, self.payload_size)), flight_t=jnp.zeros(cr),
                     flight_at=jnp.full((cr,), jnp.inf), delivered=jnp.zeros(cr),
@@ -111,19 +116,31 @@ class Bank(eqx.Module):
         return predictors.predict(self.link.predictor, state["heard"], state["heard_t"], t,
                                   self.dim, self.S, self.C)
 
+    def _size(self, payload):
+        """|x| of each sender's value from its payload (the position part)."""
+        return jnp.sqrt(jnp.sum(payload[..., :self.dim] ** 2, axis=-1))
+
+    def budget(self, state, t, value):
+        """(C_s,) threshold + relative |x| - |x - x^|: what the error may still grow."""
+        link = self.link
+        guess, _ = self.believed(state, t)
+        error = jnp.sqrt(jnp.sum((value - guess) ** 2, axis=-1))
+        size = jnp.sqrt(jnp.sum(value**2, axis=-1))
+        return link.threshold + link.relative * size - error
+
     def send_values(self, state, t, value):
         """(C_s,) send triggers; a sender sends when its value reaches 0 (-inf: never).
         ``value``: (C_s, dim) the senders' values now."""
         link = self.link
         if link.streams:
             return jnp.full((self.n_senders,), -jnp.inf)
-        if link.rule in ("periodic", "random"):
+        if link.rule in TIMED:
             return t - state["next_t"]
-        guess, _ = self.believed(state, t)
-        error = jnp.sqrt(jnp.sum((value - guess) ** 2, axis=-1))
-        size = jnp.sqrt(jnp.sum(value**2, axis=-1))
         dwell = t - state["sent_t"] - link.min_interval
-        return jnp.minimum(error - link.threshold - link.relative * size, dwell)
+        budget = self.budget(state, t, value)
+        if link.rule == "dynamic":
+            return jnp.minimum(-(state["eta"] + link.theta * budget), dwell)
+        return jnp.minimum(-budget, dwell)
 
     def arrival_values(self, state, t):
         """(C_r,) t - arrival time of the message in flight (-inf: none)."""
@@ -150,7 +167,7 @@ class Bank(eqx.Module):
         (C_r,) codes: NOTHING, DELIVERED, IN_FLIGHT or LOST)."""
         link = self.link
         g = self.send_values(state, t, value)
-        tol = TIME_TOL if link.rule in ("periodic", "random") else TRIGGER_TOL
+        tol = TIME_TOL if link.rule in TIMED else TRIGGER_TOL
         fired = (g >= jnp.minimum(level, 0.0) - tol) & jnp.isfinite(g)
         payload = link.quantise(payload)
         count = state["count"] + fired
@@ -158,13 +175,17 @@ class Bank(eqx.Module):
         new["count"] = count
         new["sent"] = jnp.where(fired[:, None], payload, state["sent"])
         new["sent_t"] = jnp.where(fired, t, state["sent_t"])
-        new["next_t"] = jnp.where(fired, link.next_after(state["next_t"],
-                                                         jnp.arange(self.n_senders), count),
-                                  state["next_t"])
+        if link.rule == "self":  # computed from the state at the send
+            following = t + link.self_interval(self._size(payload))
+        else:
+            following = link.next_after(state["next_t"], jnp.arange(self.n_senders), count)
+        new["next_t"] = jnp.where(fired, following, state["next_t"])
         receiver = jnp.arange(self.n_channels)
         number = count[self.source]
         sent = fired[self.source]
-        lost = sent & link.lost(receiver, number)
+        lost, bad = link.lost(receiver, number, state["bad"])
+        lost = sent & lost
+        new["bad"] = jnp.where(sent, bad, state["bad"])
         delay = link.delays(receiver, number)
         now = sent & ~lost & (delay <= 0)
         later = sent & ~lost & (delay > 0)
@@ -189,10 +210,14 @@ class Bank(eqx.Module):
         new["heard_t"] = jnp.full((self.n_channels,), t)
         return new
 
-    def rate(self, state) -> dict:
-        """d state / dt: the copies of w run the exosystem (``model``), the rest is held."""
+    def rate(self, state, t=None, value=None) -> dict:
+        """d state / dt: the copies of w run the exosystem (``model``), the dynamic rule's
+        eta' = -beta eta + budget (needs ``t`` and the senders' ``value``), the rest is
+        held."""
         out = {k: jnp.zeros_like(v) for k, v in state.items()}
         if self.link.predictor == "model":
             for k in ("sent", "heard", "flight"):
                 out[k] = predictors.copy_rate("model", state[k], self.S)
+        if self.link.rule == "dynamic":
+            out["eta"] = -self.link.beta * state["eta"] + self.budget(state, t, value)
         return out

@@ -11,13 +11,25 @@
   ``relative`` |x| (the sender runs the receivers' predictor; |.| the Euclidean norm of the
   value, the position part for the leader), never sooner than ``min_interval`` after its
   last message;
-- ``random``: intervals drawn uniformly in [``min_interval``, ``max_interval``] (seeded).
+- ``random``: intervals drawn uniformly in [``min_interval``, ``max_interval``] (seeded);
+- ``dynamic``: the event rule with an internal variable eta (Girard's dynamic triggering,
+  IEEE TAC 2015): eta' = -``beta`` eta + (a + r |x| - |x - x^|), eta(t0) = ``eta0``, and a
+  send when eta + ``theta`` (a + r |x| - |x - x^|) reaches 0: the error may exceed the
+  threshold for a while, paid for by the budget eta has saved; with theta -> inf it is the
+  static rule;
+- ``self``: self-triggered, the leader only: at each send the next send time is computed as
+  t + max(min_interval, ((p+1)! (a + r |x_d(t)|) / D_{p+1})^(1/(p+1))) with D_{p+1} the
+  bound on |x_d^(p+1)| (:mod:`armsync.communication.theory`), so that the receivers' error
+  stays below the threshold with no monitoring in between.
 
 Every rule but the two streams keeps a minimum time between messages (``period`` or
 ``min_interval`` > 0), so no run can chatter (Zeno).
 
 **What the network does**, per receiver and message: a delay, ``delay`` or uniform in
-[``delay``, ``delay_max``]; a Bernoulli loss with probability ``loss``; the messages listed
+[``delay``, ``delay_max``]; a Bernoulli loss with probability ``loss``, or a two-state
+(Gilbert-Elliott) burst loss (``[...burst]``: each receiver channel's state goes good -> bad
+with probability ``enter`` and bad -> good with ``leave`` at each message, which is lost
+with probability ``loss`` in the good state and ``loss_bad`` in the bad one); the messages listed
 in ``drop`` lost (by receiver and message number); the payload rounded to multiples of
 ``quantum``. Message 0 is the value at t0, which every receiver has at t0 (never lost); a
 sender numbers its later messages 1, 2, ... A message sent at t_s arrives at t_s + delay and
@@ -40,11 +52,14 @@ from armsync.communication.predictors import PREDICTORS
 from armsync.errors import ScenarioError
 from armsync.validate import is_integral, no_unknown, real
 
-RULES = ("continuous", "schedule", "periodic", "event", "random")
+RULES = ("continuous", "schedule", "periodic", "event", "random", "dynamic", "self")
 STREAMS = ("continuous", "schedule")
 LINK_KEYS = frozenset({"send", "predictor", "period", "offset", "threshold", "relative",
                        "min_interval", "max_interval", "delay", "delay_max", "loss", "drop",
-                       "quantum", "seed"})
+                       "quantum", "seed", "beta", "theta", "eta0", "burst"})
+BURST_KEYS = frozenset({"enter", "leave", "loss_bad"})
+# Rules whose next send instant is a time (the others cross a state threshold).
+TIMED = ("periodic", "random", "self")
 # Two instants closer than this are one (the event location is good to ~1e-10 s).
 TIME_TOL = 1e-9
 
@@ -66,6 +81,15 @@ class Link(eqx.Module):
     drop: jnp.ndarray          # (K, 2) int: (receiver index, message number) lost
     quantum: jnp.ndarray
     key: jnp.ndarray           # uint32 (2,), from the seed
+    beta: jnp.ndarray = None   # dynamic rule
+    theta: jnp.ndarray = None
+    eta0: jnp.ndarray = None
+    bound: jnp.ndarray = None  # self rule: D_{p+1}
+    order: int = eqx.field(static=True, default=0)
+    burst: bool = eqx.field(static=True, default=False)
+    enter: jnp.ndarray = None  # burst loss: good -> bad, bad -> good, loss when bad
+    leave: jnp.ndarray = None
+    loss_bad: jnp.ndarray = None
 
     @property
     def streams(self) -> bool:
@@ -92,18 +116,32 @@ class Link(eqx.Module):
         return jnp.where(self.quantum > 0, self.quantum * jnp.round(payload / jnp.where(
             self.quantum > 0, self.quantum, 1.0)), payload)
 
-    def lost(self, receiver, number):
-        """(C_r,) bool: is message ``number`` to each ``receiver`` lost?"""
+    def lost(self, receiver, number, bad):
+        """((C_r,) bool: is message ``number`` to each ``receiver`` lost?, the channels'
+        burst states after it; ``bad`` the states before)."""
         listed = jnp.any((self.drop[:, 0][None, :] == receiver[:, None])
                          & (self.drop[:, 1][None, :] == number[:, None]), axis=1)
-        return listed | (self.draw(1, receiver, number) < self.loss)
+        if not self.burst:
+            return listed | (self.draw(1, receiver, number) < self.loss), bad
+        move = self.draw(4, receiver, number)
+        bad = jnp.where(bad > 0, move >= self.leave, move < self.enter)
+        p = jnp.where(bad, self.loss_bad, self.loss)
+        return listed | (self.draw(1, receiver, number) < p), bad.astype(float)
+
+    def self_interval(self, size):
+        """The self-triggered rule's wait after a send, with |x| = ``size``."""
+        budget = self.threshold + self.relative * size
+        fact = float(np.prod(np.arange(1, self.order + 2)))
+        wait = (fact * budget / jnp.maximum(self.bound, 1e-300)) ** (1.0 / (self.order + 1))
+        return jnp.maximum(wait, self.min_interval)
 
     def delays(self, receiver, number):
         return self.delay + (self.delay_max - self.delay) * self.draw(2, receiver, number)
 
     @classmethod
     def from_table(cls, table, field: str, *, n_receivers: int, receiver_names,
-                   predictors=PREDICTORS, t_span=None) -> Link:
+                   predictors=PREDICTORS, t_span=None, rules=RULES,
+                   derivative_bound=None) -> Link:
         """A link from its TOML table (``[control.leader]`` or ``[control.neighbours]``),
         validated, every message naming the field. ``receiver_names`` turns a ``drop``
         entry's receiver (as the user writes it) into a receiver index."""
@@ -113,8 +151,8 @@ class Link(eqx.Module):
             raise ScenarioError(f"{field} = {table!r}: expected a table")
         no_unknown(table, field, LINK_KEYS, error=ScenarioError)
         rule = table.get("send", "continuous")
-        if rule not in RULES:
-            raise ScenarioError(f"{field}.send = {rule!r}: expected one of {', '.join(RULES)}")
+        if rule not in rules:
+            raise ScenarioError(f"{field}.send = {rule!r}: expected one of {', '.join(rules)}")
         predictor = table.get("predictor", "hold")
         if predictor not in predictors:
             raise ScenarioError(f"{field}.predictor = {predictor!r}: expected one of "
@@ -125,16 +163,20 @@ class Link(eqx.Module):
                 return float(default)
             return real(table[key], f"{field}.{key}", error=ScenarioError, **bounds)
 
-        needs = {"periodic": ("period",), "event": ("threshold",),
-                 "random": ("min_interval", "max_interval")}.get(rule, ())
+        needs = {"periodic": ("period",), "event": ("threshold",), "self": ("threshold",),
+                 "random": ("min_interval", "max_interval"),
+                 "dynamic": ("threshold", "beta", "theta")}.get(rule, ())
         for key in needs:
             if key not in table:
                 raise ScenarioError(f"{field}.{key}: missing; send = {rule!r} needs it")
         allowed = {"continuous": set(), "schedule": set(), "periodic": {"period", "offset"},
                    "event": {"threshold", "relative", "min_interval"},
+                   "self": {"threshold", "relative", "min_interval"},
+                   "dynamic": {"threshold", "relative", "min_interval", "beta", "theta",
+                               "eta0"},
                    "random": {"min_interval", "max_interval"}}[rule]
         for key in ("period", "offset", "threshold", "relative", "min_interval",
-                    "max_interval"):
+                    "max_interval", "beta", "theta", "eta0"):
             if key in table and key not in allowed:
                 raise ScenarioError(f"{field}.{key}: does not apply to send = {rule!r}")
         period = number("period", 1.0, gt=0)
@@ -154,8 +196,24 @@ class Link(eqx.Module):
                                 f"{delay:g}")
         loss = number("loss", 0.0, ge=0, le=1)
         quantum = number("quantum", 0.0, ge=0)
+        beta = number("beta", 1.0, gt=0)
+        theta = number("theta", 1.0, gt=0)
+        eta0 = number("eta0", 0.0, ge=0)
+        burst = _burst(table.get("burst"), f"{field}.burst")
+        if burst is not None and not 0.0 <= loss <= 1.0:
+            raise ScenarioError(f"{field}.loss = {loss}: expected in [0, 1]")
+        bound, order = None, 0
+        if rule == "self":
+            if predictor == "model":
+                raise ScenarioError(f"{field}.send = 'self' computes the next send from a "
+                                    "Taylor predictor's error bound; predictor = 'model' "
+                                    "needs no sends")
+            from armsync.communication.predictors import ORDER
+            order = ORDER[predictor]
+            bound = float(derivative_bound(order + 1))
         drop = _drops(table.get("drop", []), f"{field}.drop", receiver_names)
-        if rule in STREAMS and (delay_max > 0 or loss > 0 or len(drop) or quantum > 0):
+        if rule in STREAMS and (delay_max > 0 or loss > 0 or len(drop) or quantum > 0
+                                or burst is not None):
             raise ScenarioError(f"{field}: send = {rule!r} streams the exact value; delay, "
                                 "loss, drop and quantum apply to messages (send = 'periodic' "
                                 "with period = 0.001 is the 1 kHz stream as messages)")
@@ -177,7 +235,29 @@ class Link(eqx.Module):
                    max_interval=as_array(max_interval), delay=as_array(delay),
                    delay_max=as_array(delay_max), loss=as_array(loss),
                    drop=jnp.asarray(drop, jnp.int32).reshape(-1, 2),
-                   quantum=as_array(quantum), key=jax.random.PRNGKey(int(seed)))
+                   quantum=as_array(quantum), key=jax.random.PRNGKey(int(seed)),
+                   beta=as_array(beta), theta=as_array(theta), eta0=as_array(eta0),
+                   bound=as_array(bound if bound is not None else 0.0), order=order,
+                   burst=burst is not None,
+                   enter=as_array(burst["enter"] if burst else 0.0),
+                   leave=as_array(burst["leave"] if burst else 1.0),
+                   loss_bad=as_array(burst["loss_bad"] if burst else 1.0))
+
+
+def _burst(table, field: str):
+    """The Gilbert-Elliott table ``{enter, leave, loss_bad}`` (probabilities), or None."""
+    if table is None:
+        return None
+    if not isinstance(table, Mapping):
+        raise ScenarioError(f"{field} = {table!r}: expected a table (enter, leave, loss_bad)")
+    no_unknown(table, field, BURST_KEYS, error=ScenarioError)
+    for key in ("enter", "leave"):
+        if key not in table:
+            raise ScenarioError(f"{field}.{key}: missing; the probability of going "
+                                f"{'good -> bad' if key == 'enter' else 'bad -> good'} at a "
+                                "message")
+    return {key: real(table.get(key, 1.0), f"{field}.{key}", error=ScenarioError, ge=0, le=1)
+            for key in ("enter", "leave", "loss_bad")}
 
 
 def _drops(value, field: str, receiver_names) -> np.ndarray:

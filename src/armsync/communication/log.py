@@ -57,6 +57,8 @@ class CommunicationLog:
         min_interval: (C,) the least time between a channel's messages that its rule
             allows (NaN where it has none): sends exactly that far apart are the Zeno guard
             setting the rate (``at_min_interval`` in :meth:`summary`).
+        guarantees: what the theory guarantees for the leader's channels
+            (:func:`armsync.communication.theory.leader_guarantees`), or None.
     """
 
     channels: tuple[Channel, ...]
@@ -70,6 +72,7 @@ class CommunicationLog:
     messages: dict
     complete: bool = True
     min_interval: np.ndarray | None = None
+    guarantees: dict | None = None
 
     @property
     def bytes(self) -> np.ndarray:
@@ -98,6 +101,17 @@ class CommunicationLog:
             out[k] = np.sum(np.abs(gaps - self.min_interval[k]) <= 1e-9)
         return out
 
+    def least_gap(self) -> np.ndarray:
+        """(C,) the shortest time between two logged messages of each channel (inf: fewer
+        than two; message 0 at t0 included)."""
+        out = np.full(len(self.channels), np.inf)
+        for k in range(len(self.channels)):
+            times = np.sort(np.concatenate([[self.t0], self.messages["sent"][
+                self.messages["channel"] == k]]))
+            if times.size > 1 and self.streamed[k] == 0:
+                out[k] = float(np.min(np.diff(times)))
+        return out
+
     def of_kind(self, kind: str) -> np.ndarray:
         return np.array([c.kind == kind for c in self.channels], dtype=bool)
 
@@ -105,6 +119,7 @@ class CommunicationLog:
         """Totals and the mean traffic share of the leader's and the neighbours' channels."""
         out = dict(rate=self.rate, duration=self.duration, complete=self.complete)
         held = self.at_min_interval()
+        gaps = self.least_gap()
         for kind in CHANNEL_KINDS:
             mask = self.of_kind(kind)
             share = self.traffic[mask]
@@ -113,8 +128,10 @@ class CommunicationLog:
                              lost=float(self.lost[mask].sum()),
                              bytes=float(self.bytes[mask].sum()),
                              at_min_interval=float(held[mask].sum()),
+                             least_gap_s=float(gaps[mask].min()) if mask.any() else None,
                              traffic_mean=float(share.mean()) if share.size else 0.0,
                              traffic_max=float(share.max()) if share.size else 0.0)
+        out["leader"]["guarantees"] = self.guarantees
         return out
 
     def per_channel(self) -> list[dict]:

@@ -80,6 +80,8 @@ class AbstractLaw(eqx.Module):
     VARIABLE: ClassVar[Mapping[str, str]] = {}
     # True when the law has a state-dependent trigger (the engine then watches it).
     TRIGGERED: ClassVar[bool] = False
+    # True when the law's events may set the joint speeds (impulses, :meth:`jump`).
+    JUMPS: ClassVar[bool] = False
 
     @abc.abstractmethod
     def torques(self, inputs: LawInputs, state=None, unit=None):
@@ -124,6 +126,12 @@ class AbstractLaw(eqx.Module):
         """The law's state just after an event at ``inputs.t``."""
         raise NotImplementedError(f"{type(self).__name__} has no trigger")
 
+    def jump(self, inputs: LawInputs, state) -> list:
+        """The joint speeds just after an event at ``inputs.t`` (n rows of (N,); only when
+        ``JUMPS``), from the law's state before the event: ``inputs.dq`` where nothing
+        jumps. q is continuous through it."""
+        return inputs.dq
+
     def log_size(self, network) -> int:
         """Numbers the engine keeps per event (:meth:`log_entry`); 0: only its time."""
         return 0
@@ -145,13 +153,15 @@ class LawContext:
     """What a law's table may be checked against when it is built from a scenario
     (``from_spec(spec, options, field, context)``): the digraph as an
     :class:`armsync.control.pinning.EdgeCoupling`, the arms' joints and task dimension, x_d
-    and the horizon."""
+    and the horizon; ``model_arms(overrides, field)`` builds the stacked arms of a
+    controller's model (each robot's table with ``overrides[name]`` on top), or is None."""
 
     coupling: object
     n_dof: int
     task_dim: int
     desired: object
     t_span: tuple[float, float]
+    model_arms: object = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,6 +177,7 @@ class RunRecord:
         final_state: the law's state at t_end.
         coupling: the digraph (:class:`armsync.control.pinning.EdgeCoupling`); task_dim,
             n_dof: the arms' task dimension and joints.
+        desired, t1: x_d and the end of the horizon (for bounds over it).
     """
 
     t0: float
@@ -179,6 +190,8 @@ class RunRecord:
     coupling: object
     task_dim: int
     n_dof: int
+    desired: object = None
+    t1: float | None = None
 
 
 # Registered laws by their [control] law name.

@@ -33,16 +33,19 @@ import numpy as np
 
 from armsync.communication import predictors
 from armsync.communication.bank import DELIVERED, IN_FLIGHT, LOST, Bank, pack, size_of, unpack
-from armsync.communication.links import TIME_TOL, Link
+from armsync.communication.links import RULES, TIME_TOL, Link
+from armsync.communication.theory import derivative_sup, leader_guarantees
 from armsync.communication.log import DEFAULT_RATE, CommunicationLog, network_channels
 from armsync.control.base import register_law
 from armsync.control.pinning import PinningControl
+from armsync.control.impulses import Impulses
 from armsync.control.sampling import Sampler, saturate
 from armsync.errors import ScenarioError
 from armsync.validate import real
 
 REST_MODES = ("off", "on")
-TABLE_KEYS = frozenset({"leader", "neighbours", "rest", "rate", "sampling", "torque_limit"})
+TABLE_KEYS = frozenset({"leader", "neighbours", "rest", "rate", "sampling", "torque_limit",
+                        "impulses", "continuous_torque", "model"})
 BANKS = ("leader", "neighbours")
 
 
@@ -59,6 +62,11 @@ class NetworkedControl(PinningControl):
         sampler: sampled-data control with measurement noise
             (:class:`armsync.control.sampling.Sampler`), or None: torques in continuous time.
         torque_limit: each joint's total torque is clipped to this [N m] (None: no limit).
+        impulses: impulsive control (:class:`armsync.control.impulses.Impulses`), or None.
+        continuous_torque: False when the impulses are the only control.
+        model_arms: the controller's model of the arms (stacked), when it differs from
+            the plant (``[control.model.NAME]``: robot fields on top of ``[robots.NAME]``);
+            the law computes x_i = h_i(q_i) and J_i from it. None: the plant's.
     """
 
     leader: Bank = None
@@ -68,9 +76,13 @@ class NetworkedControl(PinningControl):
     exosystem: object = None
     sampler: Sampler | None = None
     torque_limit: jnp.ndarray | None = None
+    impulses: Impulses | None = None
+    continuous_torque: bool = eqx.field(static=True, default=True)
+    model_arms: eqx.Module | None = None
 
     kind: ClassVar[str] = "networked"
     TRIGGERED: ClassVar[bool] = True
+    JUMPS: ClassVar[bool] = True
     TABLE_KEYS: ClassVar[frozenset] = TABLE_KEYS
     VARIABLE: ClassVar[dict] = {
         **PinningControl.VARIABLE,
@@ -91,13 +103,15 @@ class NetworkedControl(PinningControl):
                     gt=0)
         coupling = context.coupling
         n, m, d = coupling.n_agents, context.task_dim, context.n_dof
-        lead = Link.from_table(options.get("leader"), f"{field}.leader", n_receivers=n,
-                               receiver_names={(i + 1,): i for i in range(n)},
-                               t_span=context.t_span)
+        lead = Link.from_table(
+            options.get("leader"), f"{field}.leader", n_receivers=n,
+            receiver_names={(i + 1,): i for i in range(n)}, t_span=context.t_span,
+            derivative_bound=lambda k: derivative_sup(context.desired, k, *context.t_span))
         edges = list(zip(np.asarray(coupling.senders).tolist(),
                          np.asarray(coupling.receivers).tolist(), strict=True))
         hear = Link.from_table(options.get("neighbours"), f"{field}.neighbours",
                                n_receivers=len(edges), predictors=("hold",),
+                               rules=tuple(r for r in RULES if r != "self"),
                                receiver_names={(j + 1, i + 1): e
                                                for e, (j, i) in enumerate(edges)},
                                t_span=context.t_span)
@@ -118,9 +132,24 @@ class NetworkedControl(PinningControl):
         limit = (jnp.asarray(real(options["torque_limit"], f"{field}.torque_limit",
                                   error=ScenarioError, gt=0))
                  if "torque_limit" in options else None)
+        impulses = (Impulses.from_table(options["impulses"], f"{field}.impulses")
+                    if "impulses" in options else None)
+        continuous = options.get("continuous_torque", True)
+        if not isinstance(continuous, bool):
+            raise ScenarioError(f"{field}.continuous_torque = {continuous!r}: expected true "
+                                "or false")
+        if not continuous and impulses is None:
+            raise ScenarioError(f"{field}.continuous_torque = false leaves no control: add "
+                                f"[{field}.impulses]")
+        model = None
+        if "model" in options:
+            if context.model_arms is None:
+                raise ScenarioError(f"{field}.model needs the scenario's robot tables")
+            model = context.model_arms(options["model"], f"{field}.model")
         values = {f.name: getattr(base, f.name) for f in dataclasses.fields(PinningControl)}
         return cls(**values, leader=leader, neighbours=neighbours, rest=rest, rate=rate,
-                   exosystem=exo, sampler=sampler, torque_limit=limit)
+                   exosystem=exo, sampler=sampler, torque_limit=limit, impulses=impulses,
+                   continuous_torque=continuous, model_arms=model)
 
     # -- the state ------------------------------------------------------------------------
 
@@ -132,10 +161,14 @@ class NetworkedControl(PinningControl):
         n, d = self.leader.n_channels, self.neighbours.dim
         return [("coupling", (d, n)), ("u", (d, n)), ("next", ()), ("count", ())]
 
+    def _impulse_layout(self):
+        return [] if self.impulses is None else [("next", ()), ("count", ())]
+
     def _layout(self):
         return ([("leader." + k, s) for k, s in self.leader.layout]
                 + [("neighbours." + k, s) for k, s in self.neighbours.layout]
-                + [("held." + k, s) for k, s in self._held_layout()])
+                + [("held." + k, s) for k, s in self._held_layout()]
+                + [("impulse." + k, s) for k, s in self._impulse_layout()])
 
     def state_size(self, network) -> int:
         return size_of(self._layout())
@@ -147,13 +180,17 @@ class NetworkedControl(PinningControl):
     def _unpack(self, state):
         lead, rest = unpack(state, self.leader.layout)
         hear, rest = unpack(rest, self.neighbours.layout)
-        held, _ = unpack(rest, self._held_layout())
-        return lead, hear, held
+        held, rest = unpack(rest, self._held_layout())
+        # The impulses' clock rides with the sampler's dict (keys "impulse_next", ...).
+        imp, _ = unpack(rest, self._impulse_layout(), prefix="impulse_")
+        return lead, hear, {**held, **imp}
 
     def _pack(self, lead, hear, held):
         parts = [pack(lead, self.leader.layout), pack(hear, self.neighbours.layout)]
         if self.sampler is not None:
             parts.append(pack(held, self._held_layout()))
+        if self.impulses is not None:
+            parts.append(pack(held, self._impulse_layout(), prefix="impulse_"))
         return jnp.concatenate(parts)
 
     def _leader_payload(self, inputs):
@@ -180,19 +217,26 @@ class NetworkedControl(PinningControl):
         return ([jnp.where(exact, inputs.xd[i], xh[:, i]) for i in range(m)],
                 [jnp.where(exact, inputs.dxd[i], dxh[:, i]) for i in range(m)])
 
+    def _kinematics(self, inputs, q, dq):
+        """(x, dx, J) as the controller sees them at joint states (q, dq) (rows): from the
+        plant's values when it measures them exactly and has the plant's model."""
+        if q is inputs.q and dq is inputs.dq and self.model_arms is None:
+            return inputs.x, inputs.dx, inputs.jac
+        # A measurement with noise, or the controller's own model of the arms.
+        arms = inputs.arms if self.model_arms is None else self.model_arms
+        x, jac = arms.kinematics_rows(q)
+        dx = [sum(jac[i][j] * dq[j] for j in range(len(dq))) for i in range(len(jac))]
+        return x, dx, jac
+
     def _sliding(self, inputs, lead):
         xd, dxd = self._desired_used(inputs, lead)
-        return self.sliding_variable(inputs.x, inputs.dx, inputs.dq, inputs.jac, xd, dxd)
+        x, dx, jac = self._kinematics(inputs, inputs.q, inputs.dq)
+        return self.sliding_variable(x, dx, inputs.dq, jac, xd, dxd)
 
     def _live_torques(self, inputs, lead, hear, q, dq, unit=None):
         """(coupling, u, s) from joint states ``q``, ``dq`` (rows) and what the channels
         hold at inputs.t, saturated; computed whatever the work flag."""
-        if q is inputs.q:
-            x, jac = inputs.x, inputs.jac
-            dx = inputs.dx
-        else:
-            x, jac = inputs.arms.kinematics_rows(q)
-            dx = [sum(jac[i][j] * dq[j] for j in range(len(dq))) for i in range(len(jac))]
+        x, dx, jac = self._kinematics(inputs, q, dq)
         xd, dxd = self._desired_used(inputs, lead)
         exact = self._streaming(self.neighbours, inputs.work)
         heard, _ = self.neighbours.received(hear, inputs.t)  # (E, n)
@@ -216,6 +260,7 @@ class NetworkedControl(PinningControl):
             u = [held["u"][j] for j in range(held["u"].shape[0])]
             s = self._sliding(inputs, lead)
         on = (jnp.asarray(inputs.work) > 0) if self.rest == "off" else jnp.ones((), bool)
+        on = on & self.continuous_torque
         return ([jnp.where(on, c, 0.0) for c in coupling], [jnp.where(on, v, 0.0) for v in u],
                 s)
 
@@ -238,12 +283,19 @@ class NetworkedControl(PinningControl):
         lead = self.leader.initial(t, self._leader_payload(inputs))
         s = jnp.stack(self._sliding(inputs, lead), axis=-1)  # (N, n)
         hear = self.neighbours.initial(t, s)
-        held = None if self.sampler is None else self._sample(inputs, lead, hear, 0, t)
+        held = {} if self.sampler is None else self._sample(inputs, lead, hear, 0, t)
+        if self.impulses is not None:
+            held = {**held, "impulse_next": t + self.impulses.period,
+                    "impulse_count": jnp.zeros(())}
         return self._pack(lead, hear, held)
 
     def state_rate(self, inputs, state):
         lead, hear, held = self._unpack(state)
-        return self._pack(self.leader.rate(lead), self.neighbours.rate(hear),
+        s = None
+        if self.neighbours.link.rule == "dynamic":  # its eta integrates s_j's error
+            s = jnp.stack(self._sliding(inputs, lead), axis=-1)
+        return self._pack(self.leader.rate(lead, inputs.t, inputs.xd[None, :]),
+                          self.neighbours.rate(hear, inputs.t, s),
                           {k: jnp.zeros_like(v) for k, v in held.items()})
 
     def at_switch(self, inputs, state):
@@ -266,6 +318,8 @@ class NetworkedControl(PinningControl):
                             self.neighbours.trigger(hear, inputs.t, s))
         if self.sampler is not None:
             value = jnp.maximum(value, inputs.t - held["next"])
+        if self.impulses is not None:
+            value = jnp.maximum(value, inputs.t - held["impulse_next"])
         return value
 
     def _fire(self, inputs, state):
@@ -278,6 +332,14 @@ class NetworkedControl(PinningControl):
         lead, lead_out = self.leader.send(lead, t, inputs.xd[None, :],
                                           self._leader_payload(inputs), level)
         hear, hear_in = self.neighbours.deliver(hear, t)
+        if self.impulses is not None:  # the jump first: the agents then send the new s_j
+            due, dq = self._impulse(inputs, lead, hear, held)
+            dx = [sum(inputs.jac[i][j] * dq[j] for j in range(len(dq)))
+                  for i in range(len(inputs.jac))]
+            inputs = dataclasses.replace(inputs, dq=dq, dx=dx)
+            held = dict(held, impulse_next=jnp.where(
+                due, held["impulse_next"] + self.impulses.period, held["impulse_next"]),
+                impulse_count=held["impulse_count"] + due)
         s = jnp.stack(self._sliding(inputs, lead), axis=-1)
         hear, hear_out = self.neighbours.send(hear, t, s, s, level)
         entry = jnp.concatenate([lead_out, lead_in, hear_out, hear_in]).astype(float)
@@ -290,6 +352,30 @@ class NetworkedControl(PinningControl):
 
     def on_trigger(self, inputs, state):
         return self._fire(inputs, state)[0]
+
+    def _impulse(self, inputs, lead, hear, held):
+        """(due, joint speeds after the impulse if due, else as they are) at inputs.t,
+        from what the channels hold after this instant's messages."""
+        due = inputs.t - held["impulse_next"] >= -TIME_TOL
+        s = self._sliding(inputs, lead)
+        exact = self._streaming(self.neighbours, inputs.work)
+        heard, _ = self.neighbours.received(hear, inputs.t)
+        neighbour_s = [jnp.where(exact, s[j][self.neighbours.source], heard[:, j])
+                       for j in range(len(s))]
+        jumped = self.impulses.jumped(inputs.dq, s, neighbour_s, self.pinned,
+                                      inputs.coupling)
+        return due, [jnp.where(due, a, b) for a, b in zip(jumped, inputs.dq, strict=True)]
+
+    def jump(self, inputs, state):
+        if self.impulses is None:
+            return inputs.dq
+        t = inputs.t
+        lead, hear, held = self._unpack(state)
+        lead, _ = self.leader.deliver(lead, t)
+        lead, _ = self.leader.send(lead, t, inputs.xd[None, :], self._leader_payload(inputs),
+                                   self.trigger(inputs, state))
+        hear, _ = self.neighbours.deliver(hear, t)
+        return self._impulse(inputs, lead, hear, held)[1]
 
     def log_size(self, network) -> int:
         return 2 * (self.leader.n_channels + self.neighbours.n_channels)
@@ -325,8 +411,11 @@ def communication_log(law: NetworkedControl, run) -> CommunicationLog:
     spacing = [np.full(bank.n_channels, float(bank.link.min_interval)
                        if bank.link.rule == "event" else np.nan)
                for bank in (law.leader, law.neighbours)]
+    guarantees = None
+    if run.desired is not None and run.t1 is not None:
+        guarantees = leader_guarantees(law.leader.link, run.desired, (run.t0, run.t1))
     return CommunicationLog(channels=channels, rate=law.rate, duration=duration, t0=run.t0,
-                            min_interval=np.concatenate(spacing),
+                            min_interval=np.concatenate(spacing), guarantees=guarantees,
                             sent=np.concatenate(sent), delivered=np.concatenate(delivered),
                             lost=np.concatenate(lost), streamed=np.concatenate(streamed),
                             messages=messages, complete=run.events <= len(run.event_times))

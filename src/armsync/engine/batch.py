@@ -227,8 +227,8 @@ def simulate_batch(
     communication = None
     if events:
         communication = [_communication(network, _with(control, lawb, [
-            jnp.asarray(v[r]) for v in lawb.values()]), r, t0, t_end[r], sb[r], eb[r],
-            v_end[r], events[0]) for r in range(b)]
+            jnp.asarray(v[r]) for v in lawb.values()]), r, (t0, t1), t_end[r], sb[r], eb[r],
+            v_end[r], events[0], desired) for r in range(b)]
     return BatchResult(t=np.asarray(ts), t_end=t_end, status=statuses, num_steps=steps,
                        mode=mode, passages=records, passage_counts=np.asarray(log.counts),
                        communication=communication,
@@ -236,8 +236,9 @@ def simulate_batch(
                        **series)
 
 
-def _communication(network, law, r, t0, t_end, starts, ends, v_end, events):
+def _communication(network, law, r, t_span, t_end, starts, ends, v_end, events, desired):
     """Run r's :class:`armsync.communication.log.CommunicationLog` (or None)."""
+    t0, t1 = t_span
     times, entries, logged = events
     count = int(logged[r])
     keep = np.isfinite(times[r]) & (times[r] <= t_end)
@@ -249,7 +250,8 @@ def _communication(network, law, r, t0, t_end, starts, ends, v_end, events):
         event_log=entries[r][keep][:count], events=count,
         final_state=np.asarray(law_state_of(jnp.asarray(v_end), network.n_agents,
                                             network.n_dof)),
-        coupling=network.coupling, task_dim=network.arms.task_dim, n_dof=network.n_dof))
+        coupling=network.coupling, task_dim=network.arms.task_dim, n_dof=network.n_dof,
+        desired=desired, t1=t1))
 
 
 def _per_run(value, shared, b, shape, name, what="runs first"):

@@ -197,7 +197,8 @@ def simulate(
             event_log=np.asarray(event_log)[:stats["num_logged_events"]],
             events=stats["num_logged_events"],
             final_state=np.asarray(law_state_of(jnp.asarray(v_end), n_agents, n_dof)),
-            coupling=network.coupling, task_dim=network.arms.task_dim, n_dof=n_dof)),
+            coupling=network.coupling, task_dim=network.arms.task_dim, n_dof=n_dof,
+            desired=desired, t1=t1)),
         **series,
     )
 

@@ -115,6 +115,19 @@ def _max_abs_rows(rows):
                      jnp.inf)
 
 
+def apply_event(law, inputs, state, renewed, v, network):
+    """v after a law's event: its state ``renewed`` and, for a law with jumps
+    (:meth:`AbstractLaw.jump`), the joint speeds it sets (an impulse)."""
+    v = jax.lax.dynamic_update_slice_in_dim(v, renewed.astype(v.dtype),
+                                            v.shape[-1] - state.shape[-1], axis=-1)
+    if type(law).JUMPS:
+        n, d = network.n_agents, network.n_dof
+        for a, row in enumerate(law.jump(inputs, state)):
+            v = jax.lax.dynamic_update_slice_in_dim(v, row.astype(v.dtype), (d + a) * n,
+                                                    axis=-1)
+    return v
+
+
 @functools.lru_cache(maxsize=32)
 def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                     progress: bool = False):
@@ -211,7 +224,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
         due = law.trigger(inputs, state) >= 0
         renewed = law.on_trigger(inputs, state).astype(v.dtype)
         row = law.log_entry(inputs, state, renewed).astype(v.dtype)
-        v = jnp.where(due, jax.lax.dynamic_update_slice_in_dim(v, renewed, offset, axis=-1), v)
+        v = jnp.where(due, apply_event(law, inputs, state, renewed, v, network), v)
         return v, due, row
 
     def record(c: _Carry, happened, t, row) -> _Carry:
@@ -332,21 +345,22 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             if triggered:
                 law_fired = -law_trigger(t_fin, v_fin, segment) <= event_value(t_fin, v_fin,
                                                                                segment)
-                # An event at the end of the horizon changes nothing that is integrated: the
-                # run is complete there (a message sent at t1 is not sent).
-                at_end = t_fin >= segment_ends[-1]
+                # An event at the end of the horizon (within 1e-9) changes nothing that is
+                # integrated: it is not processed (a message due at t1 is not sent), and
+                # the solve goes on to t1 itself, so that the last saved instant is there.
+                at_end = t_fin >= segment_ends[-1] - 1e-9 * jnp.maximum(1.0, jnp.abs(segment_ends[-1]))
                 law_done = (result == diffrax.RESULTS.event_occurred) & law_fired & at_end
                 restart = (result == diffrax.RESULTS.event_occurred) & law_fired & ~at_end
                 state = law_state_of(v_fin, network.n_agents, network.n_dof)
                 inputs = law_inputs(t_fin, v_fin, problem, segment.work)
                 renewed = problem.control.on_trigger(inputs, state).astype(v_fin.dtype)
                 event_row = problem.control.log_entry(inputs, state, renewed).astype(v0.dtype)
-                v_fin = jnp.where(restart, jax.lax.dynamic_update_slice_in_dim(
-                    v_fin, renewed, v_fin.shape[-1] - state.shape[-1], axis=-1), v_fin)
+                v_fin = jnp.where(restart, apply_event(problem.control, inputs, state, renewed,
+                                                       v_fin, network), v_fin)
             else:
                 restart = law_done = jnp.zeros((), bool)
             solved = _code(jnp.where(
-                restart, RUNNING, jnp.where(law_done, COMPLETED, jnp.where(
+                restart | law_done, RUNNING, jnp.where(
                 result == diffrax.RESULTS.event_occurred, STOPPED,
                 jnp.where(result == diffrax.RESULTS.successful,
                           jnp.where(last, COMPLETED, RUNNING),
@@ -354,7 +368,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
                                     jnp.where(t_fin >= t_next,
                                               jnp.where(last, COMPLETED, RUNNING), BUDGET),
                                     jnp.where(result == diffrax.RESULTS.dt_min_reached,
-                                              STALLED, FAILED)))))))
+                                              STALLED, FAILED))))))
             # A stop found at this segment's start is final now (its state was evaluated
             # here); one found by the solve is final after the next pass evaluates it.
             decided_here = now != RUNNING
@@ -363,7 +377,7 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
             diag = jax.tree_util.tree_map(
                 lambda a, b: jnp.where(decided_here, a, b),
                 diagnose(segment, c.t, c.v, f0, det, desired, margin, c.dt, now), c.diagnosis)
-            advance = (~decided_here) & (solved == RUNNING) & ~restart
+            advance = (~decided_here) & (solved == RUNNING) & ~restart & ~law_done
             restarted = (~decided_here) & restart
             kept = record(c, restarted, t_fin, event_row)
             return _Carry(

@@ -17,6 +17,7 @@ import numpy as np
 
 from armsync.errors import ArmsyncError
 from armsync.io import write_json
+from armsync.plots import plot_compare, plot_messages
 from armsync.metrics import compute_metrics
 from armsync.report.run_outputs import KIND_LABELS, format_count, format_percent, format_rate
 
@@ -158,45 +159,6 @@ def cumulative_messages(scenario, result) -> tuple[np.ndarray, np.ndarray] | Non
     return t, counts
 
 
-def plot_compare(items, path, *, settle_time: float) -> Path:
-    """Two panels on a shared time axis: max_i ||x_i - x_d|| (log y) and cumulative
-    messages (log y) of each (label, scenario, result) in ``items``; T0 dashed."""
-    from armsync.plots import LOG_FLOOR, _figure, _log_axis, _save
-
-    fig, (ax_err, ax_msg) = _figure(2, 1, figsize=(7.6, 7.2))
-    ax_msg.sharex(ax_err)
-    errors = []
-    # Scenarios with the same channels and schedule send the same: the styles keep both seen.
-    styles = ("-", "--", ":", "-.")
-    for n, (label, scenario, result) in enumerate(items):
-        err = np.max(result.error, axis=1)
-        errors.append(err)
-        text = label if result.status.ok else (f"{label} (stopped at t = {result.status.t:.4g}"
-                                               f" s: {result.status.code})")
-        (line,) = ax_err.plot(result.t, np.maximum(err, LOG_FLOOR), lw=1.3, label=text)
-        if not result.status.ok and result.t.size:
-            ax_err.plot(result.t[-1], max(err[-1], LOG_FLOOR), "x", color="red", ms=9, mew=2,
-                        zorder=5)
-        cum = cumulative_messages(scenario, result)
-        if cum is not None:
-            ax_msg.plot(*cum, lw=1.3, color=line.get_color(), ls=styles[n % len(styles)],
-                        drawstyle="steps-post", label=label)
-    _log_axis(ax_err, np.concatenate(errors) if errors else np.zeros(0))
-    for ax in (ax_err, ax_msg):
-        ax.axvline(settle_time, color="0.4", lw=1, ls="--",
-                   label=f"T0 = {settle_time:g} s" if ax is ax_err else None)
-        ax.grid(True, alpha=0.3)
-    ax_err.set(ylabel=r"$\max_i \|x_i(t) - x_d(t)\|$ [m]",
-               title="Tracking error, worst agent")
-    ax_msg.set_yscale("log", nonpositive="mask")
-    ax_msg.set(xlabel="t [s]", ylabel="messages sent (cumulative)",
-               title="Communication (a streamed channel: rate x time streamed)")
-    ax_err.legend(fontsize="small")
-    if ax_msg.lines:
-        ax_msg.legend(fontsize="small")
-    return _save(fig, path)
-
-
 def compare_scenarios(sources: Sequence[str], out_dir, *, settle_time: float | None = None,
                       inverse: str | None = None,
                       log: Callable[[str], None] | None = None) -> dict:
@@ -217,13 +179,21 @@ def compare_scenarios(sources: Sequence[str], out_dir, *, settle_time: float | N
         items.append((label, scenario, result))
         rows.append(compare_row(label, scenario, result, t0))
     out = Path(out_dir)
-    figure = plot_compare(items, out / "compare.png", settle_time=t0)
+    figure = plot_compare([(label, result, cumulative_messages(scenario, result))
+                           for label, scenario, result in items], out / "compare.png",
+                          settle_time=t0)
+    for label, _, result in items:
+        if result.communication is not None and len(result.communication.messages["sent"]):
+            plot_messages(result, out / f"{label}-messages.png", title=label)
     report = dict(
         settle_time=t0,
         settle_time_source="--settle-time" if settle_time is not None else "scenarios",
         note=note,
         rows=rows,
-        files=dict(json=str(out / "compare.json"), figure=str(figure)),
+        files=dict(json=str(out / "compare.json"), figure=str(figure),
+                   messages=[str(out / f"{label}-messages.png") for label, _, result in items
+                             if result.communication is not None
+                             and len(result.communication.messages["sent"])]),
     )
     write_json(out / "compare.json", report)
     return report

@@ -20,7 +20,7 @@ from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling
 from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
-from armsync.robots import AbstractArm, stack_arms
+from armsync.robots import AbstractArm, robot_from_table, stack_arms
 from armsync.validate import no_unknown
 from armsync.schedules import Schedule
 from armsync.engine import SAVE_MODES, Network, SolverOptions, singular_start
@@ -189,7 +189,7 @@ def _build(data: dict, source_name: str) -> Scenario:
         raise ScenarioError(f"simulation.t1 = {t1:g}: expected a time after t0 = {t0:g}")
 
     control = ControlSpec(**control_fields(data, graph))
-    context = _context(arms, graph, desired, (t0, t1))
+    context = _context(arms, graph, desired, (t0, t1), data.get("robots"), robot_names)
     _law(control, context)  # the law checks its own keys now, before anything is compiled
     schedule = parse_schedule(data, control.law)
     solver = parse_solver(data, control.inverse)
@@ -234,12 +234,31 @@ def build_network(scenario: Scenario) -> Network:
 def build_control(scenario: Scenario) -> AbstractLaw:
     """The engine's law of a scenario."""
     return _law(scenario.control, _context(scenario.arms, scenario.graph, scenario.desired,
-                                           scenario.t_span))
+                                           scenario.t_span, scenario.raw.get("robots"),
+                                           scenario.robot_names))
 
 
-def _context(arms, graph: Digraph, desired, t_span) -> LawContext:
+def _context(arms, graph: Digraph, desired, t_span, robots=None,
+             robot_names=None) -> LawContext:
+    def model_arms(overrides: Mapping, field: str):
+        """The controller's model: each agent's robot table with the overrides on top."""
+        if not isinstance(overrides, Mapping):
+            raise ScenarioError(f"{field} = {overrides!r}: expected a table of robot tables")
+        for name, table in overrides.items():
+            if name not in robots:
+                raise ScenarioError(f"{field}.{name}: no such robot; expected one of "
+                                    f"{', '.join(robots)}")
+            if not isinstance(table, Mapping):
+                raise ScenarioError(f"{field}.{name} = {table!r}: expected a table")
+        try:
+            return stack_arms([robot_from_table({**robots[r], **overrides.get(r, {})},
+                                                f"{field}.{r}") for r in robot_names])
+        except ArmsyncError as exc:
+            raise ScenarioError(str(exc)) from exc
+
     return LawContext(coupling=EdgeCoupling.from_digraph(graph), n_dof=arms[0].n_dof,
-                      task_dim=arms[0].task_dim, desired=desired, t_span=tuple(t_span))
+                      task_dim=arms[0].task_dim, desired=desired, t_span=tuple(t_span),
+                      model_arms=model_arms if robots is not None else None)
 
 
 def _network(arms, graph: Digraph) -> Network:
