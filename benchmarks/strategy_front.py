@@ -128,12 +128,18 @@ def draw(rows, path):
         ax.plot(x, [r["error_p95"] for r in mine], "s--", color=line.get_color(),
                 label=f"{name}: 95th pct")
         ax.plot(x, [r["error_worst"] for r in mine], "x:", color=line.get_color())
+    from matplotlib.ticker import NullFormatter, PercentFormatter
+
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.xaxis.set_major_formatter(PercentFormatter(1.0))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xticks([0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0])
     ax.axhline(0.01, color="0.5", lw=0.8)
     ax.set_xlabel("leader traffic (share of the 1 kHz stream)")
     ax.set_ylabel("max ||x_i - x_d||, t >= 2 s [m]")
-    ax.set_title("Error-traffic front, 100 initial conditions (x: worst)")
+    ax.set_title("Error-traffic front of the leader's channel, 100 initial conditions\n"
+                 "(o median, s 95th percentile, x worst; grey: 0.01 m)", fontsize=9)
     ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=7)
     fig.savefig(path, dpi=150)
 

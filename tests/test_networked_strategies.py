@@ -2,9 +2,7 @@
 law (28), the paper's strategy is law (9), an exact internal model needs one message, the
 same seed gives the same run, and a zero threshold does not chatter."""
 
-import copy
 import tomllib
-from importlib import resources
 
 import numpy as np
 import pytest
@@ -16,30 +14,37 @@ from armsync.exosystem import fit_sinusoids, sinusoids, toml_table
 from armsync.scenario import load_scenario, run_scenario
 
 # The same right-hand side computed through the channels' bypass: the solver takes the
-# same steps, so only summation order differs, a few ulp a step; the paper's runs approach
-# a singular configuration that amplifies it (1.9e-10 rad seen on paper-fig5 there).
+# same steps, so only summation order differs, a few ulp a step (1.9e-10 rad seen on the
+# paper's fig5 run, which approaches a singular configuration).
 SAME_LAW_ATOL = 1e-9
+STREAMS = 'send = "continuous"'
+# Work [0, 0.6] of every 1 s, for law (9) on the small network.
+SCHEDULE = '[schedule]\nkind = "periodic"\nperiod = 1.0\nwork = [[0.0, 0.6]]\n'
 
 
-def builtin_data(name: str) -> dict:
-    return tomllib.loads(resources.files("armsync.scenario.builtin")
-                         .joinpath(f"{name}.toml").read_text())
+def plain(text: str, law: str, schedule: str = "") -> str:
+    """The networked scenario of tests/test_networked.py as law (9) or (28): no channel
+    tables, no rest key."""
+    head, tail = text.split("[control.leader]")
+    tail = tail[tail.index("[simulation]"):]
+    head = head.replace('law = "networked"', f'law = "{law}"')
+    for rest in ('rest = "on"\n', 'rest = "off"\n'):
+        head = head.replace(rest, "")
+    return with_schedule(head + tail, schedule)
 
 
-def networked(name: str, **control) -> dict:
-    data = copy.deepcopy(builtin_data(name))
-    data["control"].update(law="networked", **control)
-    return data
+def with_schedule(text: str, schedule: str) -> str:
+    return text.replace("[simulation]", schedule + "[simulation]")
+
+
+def run(text: str):
+    return run_scenario(load_scenario(tomllib.loads(text)))
 
 
 def test_the_continuous_lossless_strategy_is_law_28():
-    law28 = run_scenario(load_scenario("paper-continuous"))
-    streams = run_scenario(load_scenario(networked(
-        "paper-continuous", rest="on", leader={"send": "continuous"},
-        neighbours={"send": "continuous"})))
-    # (The paper's exact-inverse run meets a singular Jacobian: both must, at one time.)
-    assert streams.status.code == law28.status.code
-    assert streams.status.t == pytest.approx(law28.status.t, abs=1e-9)
+    text = scenario_text(STREAMS, STREAMS)
+    law28, streams = run(plain(text, "continuous")), run(text)
+    assert streams.status.ok and law28.status.ok
     np.testing.assert_allclose(streams.q, law28.q, rtol=0, atol=SAME_LAW_ATOL)
     log = streams.communication
     np.testing.assert_allclose(log.traffic, 1.0)  # the reference stream, on every channel
@@ -47,41 +52,36 @@ def test_the_continuous_lossless_strategy_is_law_28():
 
 
 def test_the_papers_strategy_is_law_9():
-    law9 = run_scenario(load_scenario("paper-fig5"))
-    paper = run_scenario(load_scenario(networked(
-        "paper-fig5", rest="off", leader={"send": "schedule"},
-        neighbours={"send": "schedule"})))
-    assert paper.status.code == law9.status.code
-    assert paper.status.t == pytest.approx(law9.status.t, abs=1e-9)
+    text = scenario_text('send = "schedule"', 'send = "schedule"').replace(
+        'rest = "on"', 'rest = "off"')
+    law9, paper = run(plain(text, "intermittent", SCHEDULE)), run(with_schedule(text, SCHEDULE))
+    assert paper.status.code == law9.status.code == "ok"
     np.testing.assert_allclose(paper.q, law9.q, rtol=0, atol=SAME_LAW_ATOL)
-    # It streams in work time only: the schedule's share of the run, on every channel.
-    share = law9.work_fraction if law9.status.ok else None
-    if share is not None:
-        np.testing.assert_allclose(paper.communication.traffic, share, rtol=1e-3)
+    # It streams in work time only: 0.6 + 0.6 + 0.01 s of the 2.01 s, on every channel.
+    np.testing.assert_allclose(paper.communication.traffic, 1.21 / 2.01, rtol=1e-9)
+    np.testing.assert_allclose(paper.communication.sent, law9.communication.sent, rtol=1e-12)
 
 
 def test_an_exact_internal_model_needs_no_message_after_the_first():
     """predictor = "model" with the leader's own exosystem: the receivers' prediction is
-    x_d itself, so an event trigger never fires and the run is law (28)'s."""
-    offsets, amplitudes, phases = fit_sinusoids(paper_trajectory(), [3.0, 2.0])
-    exo = sinusoids([3.0, 2.0], amplitudes, phases, offsets)
-    data = tomllib.loads(toml_table(exo))
-    plain = copy.deepcopy(builtin_data("paper-continuous"))
-    plain["control"]["inverse"] = "damped"  # a run to t1 (the exact one stops singular)
-    law28 = run_scenario(load_scenario(dict(plain, desired=data["desired"])))
-    modelled = networked("paper-continuous", rest="on", inverse="damped",
-                         leader={"send": "event", "threshold": 1e-6, "predictor": "model"},
-                         neighbours={"send": "continuous"})
-    modelled["desired"] = data["desired"]
-    result = run_scenario(load_scenario(modelled))
+    x_d itself, so an event trigger never fires and the run is law (28)'s. The exosystem
+    is written by the sum-of-sinusoids tool from the expressions."""
+    from armsync.desired import Trajectory
+
+    xd = Trajectory.from_expressions(["1.7 + 0.2*sin(2*t)", "0.9 + 0.2*cos(3*t)"])
+    offsets, amplitudes, phases = fit_sinusoids(xd, [2.0, 3.0])
+    table = toml_table(sinusoids([2.0, 3.0], amplitudes, phases, offsets))
+    text = scenario_text('send = "event"\nthreshold = 1e-6\npredictor = "model"', STREAMS)
+    text = text.replace('[desired]\nx = ["1.7 + 0.2*sin(2*t)", "0.9 + 0.2*cos(3*t)"]\n',
+                        table)
+    law28, result = run(plain(text, "continuous")), run(text)
     assert result.status.ok and law28.status.ok
     log = result.communication
     lead = log.of_kind("leader")
     np.testing.assert_array_equal(log.sent[lead], 1.0)  # message 0 only
     # Against law (28) on the same exosystem: the receivers' w is integrated by the solver
-    # (error ~1e-11 relative), x_d by expm; the damped run passes close to singular
-    # configurations, where that difference grows to 2.2e-7 rad (seen at t = 7 s).
-    np.testing.assert_allclose(result.q, law28.q, rtol=0, atol=1e-6)
+    # (relative error ~1e-11), x_d by expm.
+    np.testing.assert_allclose(result.q, law28.q, rtol=0, atol=1e-8)
 
 
 def test_the_sum_of_sinusoids_tool_refuses_what_is_not_one():

@@ -289,14 +289,14 @@ def test_metadata_names_the_scenario_and_versions(result):
 
 # --- the communication log in result.nc ---------------------------------------------------
 def _networked_text():
-    """tests/test_networked.py's 3-arm scenario over 1 s: x_d sampled every 0.05 s, sent
+    """tests/test_networked.py's 3-arm scenario over 0.97 s: x_d sampled every 0.05 s, sent
     with a 0.03 s delay and lost by an explicit pattern; neighbours event-triggered."""
     from test_networked import scenario_text  # tests/ is on sys.path (pytest's rootdir)
 
     text = scenario_text('send = "periodic"\nperiod = 0.05\ndelay = 0.03\n'
                          'drop = [[2, 3], [1, 5]]',
                          'send = "event"\nthreshold = 0.05\nmin_interval = 0.01')
-    return text.replace("t1 = 2.01", "t1 = 1.0")
+    return text.replace("t1 = 2.01", "t1 = 0.97")  # the send at 0.95 s is in flight at t1
 
 
 @pytest.fixture(scope="module")

@@ -30,15 +30,18 @@ NOTHING, DELIVERED, IN_FLIGHT, LOST = 0, 1, 2, 3
 TRIGGER_TOL = 1e-9
 
 
-def fields(n_senders: int, n_channels: int, payload: int):
-    """(name, shape) of a bank's state, in order."""
-    return (("sent", (n_senders, payload)), ("sent_t", (n_senders,)),
-            ("count", (n_senders,)), ("next_t", (n_senders,)), ("eta", (n_senders,)),
-            ("bad", (n_channels,)),
+def fields(n_senders: int, n_channels: int, payload: int, *, dynamic=False, burst=False):
+    """(name, shape) of a bank's state, in order: the dynamic rule's eta and the burst
+    states only where used (every entry of the state enters the solver's RMS error norm)."""
+    return ((("sent", (n_senders, payload)), ("sent_t", (n_senders,)),
+             ("count", (n_senders,)), ("next_t", (n_senders,)))
+            + ((("eta", (n_senders,)),) if dynamic else ())
+            + ((("bad", (n_channels,)),) if burst else ())
+            + (
             ("heard", (n_channels, payload)), ("heard_t", (n_channels,)),
             ("flight", (n_channels, payload)), ("flight_t", (n_channels,)),
             ("flight_at", (n_channels,)), ("delivered", (n_channels,)),
-            ("lost", (n_channels,)))
+            ("lost", (n_channels,))))
 
 
 def size_of(layout) -> int:
@@ -84,7 +87,8 @@ class Bank(eqx.Module):
 
     @property
     def layout(self):
-        return fields(self.n_senders, self.n_channels, self.payload_size)
+        return fields(self.n_senders, self.n_channels, self.payload_size,
+                      dynamic=self.link.rule == "dynamic", burst=self.link.burst)
 
     def initial(self, t0, payload) -> dict:
         """Message 0: every receiver has the senders' value at t0."""
@@ -99,8 +103,12 @@ class Bank(eqx.Module):
             first = t + link.self_interval(self._size(payload))
         else:
             first = link.next_after(t, jnp.arange(cs), jnp.zeros(cs))
-        return dict(sent=payload, sent_t=t, count=jnp.zeros(cs), next_t=first,
-                    eta=jnp.full((cs,), 1.0) * link.eta0, bad=jnp.zeros(cr),
+        extra = {}
+        if link.rule == "dynamic":
+            extra["eta"] = jnp.full((cs,), 1.0) * link.eta0
+        if link.burst:
+            extra["bad"] = jnp.zeros(cr)
+        return dict(sent=payload, sent_t=t, count=jnp.zeros(cs), next_t=first, **extra,
                     heard=payload[self.source], heard_t=jnp.full((cr,), t0),
                     flight=jnp.zeros((cr, self.payload_size)), flight_t=jnp.zeros(cr),
                     flight_at=jnp.full((cr,), jnp.inf), delivered=jnp.zeros(cr),
@@ -183,9 +191,10 @@ class Bank(eqx.Module):
         receiver = jnp.arange(self.n_channels)
         number = count[self.source]
         sent = fired[self.source]
-        lost, bad = link.lost(receiver, number, state["bad"])
+        lost, bad = link.lost(receiver, number, state.get("bad"))
         lost = sent & lost
-        new["bad"] = jnp.where(sent, bad, state["bad"])
+        if link.burst:
+            new["bad"] = jnp.where(sent, bad, state["bad"])
         delay = link.delays(receiver, number)
         now = sent & ~lost & (delay <= 0)
         later = sent & ~lost & (delay > 0)
