@@ -167,15 +167,21 @@ def test_the_guaranteed_minimum_inter_event_time_holds():
 def test_a_send_due_at_t1_is_not_sent_and_the_run_ends_at_t1():
     """Samples every 0.05 s over [0, 2]: the one due at t1 = 2.0 changes nothing integrated,
     so it is not sent, and the run still ends at t1 with its last saved instant there
-    (single runs and batch members alike)."""
-    from armsync.engine import Variation, simulate_batch
-    from armsync.scenario import build_control, build_network
-
+    (batch members alike: the next test)."""
     text = scenario_text('send = "periodic"\nperiod = 0.05').replace("t1 = 2.01", "t1 = 2.0")
     scenario = load_scenario(tomllib.loads(text))
     single = run_scenario(scenario)
     assert single.status.ok and single.t[-1] == 2.0
     np.testing.assert_array_equal(single.communication.sent[:3], 40)  # 0, 0.05, ..., 1.95
+
+
+@pytest.mark.slow
+def test_a_batch_member_with_a_send_due_at_t1_ends_at_t1():
+    from armsync.engine import Variation, simulate_batch
+    from armsync.scenario import build_control, build_network
+
+    text = scenario_text('send = "periodic"\nperiod = 0.05').replace("t1 = 2.01", "t1 = 2.0")
+    scenario = load_scenario(tomllib.loads(text))
     batch = simulate_batch(build_network(scenario), build_control(scenario),
                            scenario.schedule, scenario.desired, scenario.t_span,
                            Variation(q0=np.stack([scenario.q0, scenario.q0])),
