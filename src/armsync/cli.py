@@ -171,7 +171,8 @@ def _cmd_run(args) -> int:
     print(f"max ||x_i - x_d|| for t >= {settle:g} s: "
           f"{'n/a (stopped before T0)' if err is None else f'{err:.4g} m'}; "
           f"final {o['final_error']:.4g} m; effort {o['control_effort']:.4g}; "
-          f"x_d transmitted {metrics['transmission_fraction']:.1%} of the time")
+          f"work time {metrics['transmission_fraction']:.1%} of the horizon (the schedule's; "
+          "the traffic line counts the messages)")
     comm = metrics.get("communication")
     print(format_traffic(None if comm is None else comm["summary"]))
     print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
