@@ -37,6 +37,14 @@ class Link:
 ORDER = {"hold": 0, "first-order": 1, "second-order": 2}
 
 
+def gravity(robots, q, g=9.81):
+    """(N, 2) g(q) of two-link arms (l1, l2, m1, m2, lc1, lc2) in a vertical plane."""
+    r = np.asarray(robots, dtype=float)
+    l1, m1, m2, lc1, lc2 = r[:, 0], r[:, 2], r[:, 3], r[:, 4], r[:, 5]
+    c1, c12 = np.cos(q[:, 0]), np.cos(q[:, 0] + q[:, 1])
+    return g * np.stack([(m1 * lc1 + m2 * l1) * c1 + m2 * lc2 * c12, m2 * lc2 * c12], axis=1)
+
+
 def predict(predictor, payload, stamp, t, dim):
     x = payload[:dim]
     if predictor == "hold":
@@ -70,6 +78,9 @@ class Reference:
         # + coupling sum_j a_ij (s^_ij - s_i) at t0 + k period.
         self.impulses, self.continuous_torque = impulses, continuous_torque
         # The controller's kinematic model of the arms (x_i and J_i), if not the plant.
+        # Its gravity compensation comes from that model too: the plant feels
+        # g_model(q) - g(q) (armsync.control.base.AbstractLaw.gravity_compensation).
+        self.robots, self.model_robots = robots, model_robots
         self.model = self.arms if model_robots is None else PaperNetwork(
             model_robots, np.zeros((len(robots),) * 2), k=k, pinned=pinned, lam=lam, c=c,
             xd=xd, dxd=dxd)
@@ -122,7 +133,10 @@ class Reference:
         mass[:, 1, 1] = th3
         cdq = np.stack([-th2 * s2 * (2 * dq[:, 0] * dq[:, 1] + dq[:, 1] ** 2),
                         th2 * s2 * dq[:, 0] ** 2], axis=1)
-        ddq = np.linalg.solve(mass, (coupling + u - cdq)[..., None])[..., 0]
+        forces = coupling + u - cdq
+        if self.model_robots is not None:
+            forces = forces + gravity(self.model_robots, q) - gravity(self.robots, q)
+        ddq = np.linalg.solve(mass, forces[..., None])[..., 0]
         out = [dq.ravel(), ddq.ravel()]
         if self.leader.rule == "dynamic":
             out.append([-self.leader.beta * y[-1] + self.leader_budget(t)])

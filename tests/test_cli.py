@@ -194,7 +194,7 @@ def test_list_prints_the_builtins():
     names = [line.split(":", 1)[0] for line in stdout.splitlines()]
     strategies = ["net-continuous", "net-event", "net-intermittent", "net-lossy", "net-model",
                   "net-paper", "net-periodic", "net-sampled-hold"]
-    assert names == sorted(strategies) + BUILTINS
+    assert names == sorted(strategies + ["panda-event", "panda-fig4"]) + BUILTINS
 
 
 # --- bad input ----------------------------------------------------------------------------

@@ -98,6 +98,30 @@ def solve_rows(a: list[list[jnp.ndarray]], b: list[jnp.ndarray]) -> list[jnp.nda
     return [x[..., i] for i in range(n)]
 
 
+def solve_spd_rows(a: list[list[jnp.ndarray]], b: list[jnp.ndarray]) -> list[jnp.ndarray]:
+    """x with a x = b for a symmetric positive definite a (a mass matrix, J J^T), as rows:
+    :func:`solve_rows`'s closed forms for n <= 3, an unrolled Cholesky factorisation and two
+    triangular solves beyond (elementwise over the rows' shape, so it fuses with the rest of
+    the closed loop instead of calling LAPACK per agent)."""
+    n = len(a)
+    if n <= 3:
+        return solve_rows(a, b)
+    low = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diag = a[j][j] - sum(low[j][k] ** 2 for k in range(j))
+        low[j][j] = jnp.sqrt(diag)
+        inv = 1.0 / low[j][j]
+        for i in range(j + 1, n):
+            low[i][j] = (a[i][j] - sum(low[i][k] * low[j][k] for k in range(j))) * inv
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+    return x
+
+
 def _cofactor_row0(a):
     return [a[1][1] * a[2][2] - a[1][2] * a[2][1],
             a[1][2] * a[2][0] - a[1][0] * a[2][2],

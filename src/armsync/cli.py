@@ -1,6 +1,6 @@
 """Command line: parse -> build -> call -> print/save.
 
-    armsync run SCENARIO --out DIR [--csv] [--inverse exact|damped]
+    armsync run SCENARIO --out DIR [--csv] [--inverse exact|damped] [--figures]
     armsync compare SCENARIO [SCENARIO ...] [--out DIR] [--settle-time T] [--inverse ...]
     armsync exosystem --omega W [--omega W ...] EXPR [EXPR ...] [--t0 T]
     armsync show SCENARIO
@@ -53,6 +53,9 @@ def _parser():
     run.add_argument("--progress", action="store_true",
                      help="show a progress bar (default: only for long runs)")
     run.add_argument("--quiet", action="store_true", help="never show a progress bar")
+    run.add_argument("--figures", action="store_true",
+                     help="also write paths.png (task-space paths; in 3-D for a 3-D task) and "
+                          "arms.png (the arms at 4 instants)")
     run.set_defaults(func=_cmd_run)
 
     show = sub.add_parser("show", help="print the parsed scenario, graph and schedule facts")
@@ -142,6 +145,7 @@ def _parser():
 
 
 def _cmd_run(args) -> int:
+    from armsync.joint_limits import format_joint_limits
     from armsync.report.run_outputs import format_passages, format_traffic, write_run
     from armsync.scenario import load_scenario, run_scenario
 
@@ -152,6 +156,9 @@ def _cmd_run(args) -> int:
         scenario = dataclasses.replace(scenario, save=args.save)
     if scenario.save == "metrics" and (args.csv or scenario.csv):
         raise ArmsyncError("--csv needs the trajectory; this run saves metrics only "
+                           "(--save metrics or output.save)")
+    if scenario.save == "metrics" and args.figures:
+        raise ArmsyncError("--figures needs the trajectory; this run saves metrics only "
                            "(--save metrics or output.save)")
     settle = scenario.settle_time if args.settle_time is None else args.settle_time
     t0, t1 = scenario.t_span
@@ -164,6 +171,8 @@ def _cmd_run(args) -> int:
     t = result.timings
     print(f"status: {result.status.code} ({result.status.message})")
     print(format_passages(result.passages, metrics["overall"]["passages"]))
+    if any(r.get("kind") == "urdf" for r in scenario.raw["robots"].values()):
+        print(format_joint_limits(result.joint_limits))
     print(f"compile {t['compile_s']:.2f} s, run {t['run_s']:.3f} s, "
           f"{result.stats.get('num_steps')} steps")
     o = metrics["overall"]
@@ -176,7 +185,33 @@ def _cmd_run(args) -> int:
     comm = metrics.get("communication")
     print(format_traffic(None if comm is None else comm["summary"]))
     print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
+    if args.figures:
+        _write_run_figures(result, scenario, args.out)
     return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
+
+
+def _write_run_figures(result, scenario, out) -> list:
+    """``run --figures``: OUT/paths.png (plot_paths, or plot_paths_3d for a 3-D task) and
+    OUT/arms.png (plot_arm_snapshots); prints what was written, and why arms.png was not
+    for a robot model that cannot be drawn."""
+    from pathlib import Path
+
+    from armsync.plots import plot_paths
+    from armsync.plots_arms import plot_arm_snapshots, plot_paths_3d
+    from armsync.robots import PlanarArm
+
+    out = Path(out)
+    labels = [f"agent {i + 1}" for i in range(result.n_agents)]
+    m = result.x.shape[-1]
+    spatial = m in (3, 6) and not any(isinstance(a, PlanarArm) for a in scenario.arms)
+    draw = plot_paths_3d if spatial else plot_paths
+    written = [draw(result, out / "paths.png", labels=labels)]
+    try:
+        written.append(plot_arm_snapshots(result, scenario.arms, out / "arms.png"))
+    except ValueError as exc:
+        print(f"arms.png not written: {exc}", file=sys.stderr)
+    print(f"wrote figures {', '.join(str(p) for p in written)}")
+    return written
 
 
 # Agent-seconds of simulated time above which `run` shows a progress bar by default. The

@@ -149,6 +149,7 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         overall=overall,
         agents=per_agent,
         singular_passages=[dict(p) for p in result.passages],
+        joint_limits=[dict(c) for c in result.joint_limits],
     )
     if result.communication is not None:
         out["communication"] = communication_metrics(result.communication)

@@ -1,8 +1,12 @@
 """Figures of runs, as in Section 5 of the paper: task-space paths (Figure 3) and tracking
-errors ||x_i(t) - x_d(t)|| over time with work time shaded (Figures 4 and 5).
+errors ||x_i(t) - x_d(t)|| over time with work time shaded (Figures 4 and 5). 3-D paths and
+stick figures of the arms are in :mod:`armsync.plots_arms`.
 
 Every function draws on its own ``matplotlib.figure.Figure`` with the Agg canvas (no pyplot
 state), writes the file atomically and returns its path. The format follows the suffix.
+The helpers :func:`blank_figure`, :func:`new_figure`, :func:`save_figure`,
+:func:`agent_labels`, :func:`figure_title`, :func:`shade_work` and :func:`mark_stop` are
+public for the other figure modules.
 """
 
 from __future__ import annotations
@@ -27,13 +31,21 @@ ERROR_LABEL = r"$\|x_i(t) - x_d(t)\|$ [m]"
 DPI = 150
 
 
-def _figure(nrows=1, ncols=1, figsize=(6.4, 4.8)):
+def blank_figure(figsize=(6.4, 4.8)) -> Figure:
+    """A Figure with the Agg canvas and constrained layout, no axes."""
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
+    return fig
+
+
+def new_figure(nrows=1, ncols=1, figsize=(6.4, 4.8)):
+    """(figure, flat array of its nrows x ncols axes)."""
+    fig = blank_figure(figsize)
     return fig, fig.subplots(nrows, ncols, squeeze=False).ravel()
 
 
-def _save(fig: Figure, path) -> Path:
+def save_figure(fig: Figure, path) -> Path:
+    """Write ``fig`` to ``path`` atomically in the format of its suffix (PNG without one)."""
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
 
@@ -43,17 +55,18 @@ def _save(fig: Figure, path) -> Path:
     return atomic_write(path, write)
 
 
-def _labels(result: Result, labels) -> list[str]:
+def agent_labels(result: Result, labels, prefix: str = "robot") -> list[str]:
+    """``labels`` checked against the number of agents, else "PREFIX 1", "PREFIX 2"..."""
     n = result.n_agents
     if labels is None:
-        return [f"robot {i + 1}" for i in range(n)]
+        return [f"{prefix} {i + 1}" for i in range(n)]
     labels = list(labels)
     if len(labels) != n:
         raise ValueError(f"`labels` has {len(labels)} entries for {n} agents: {labels!r}.")
     return labels
 
 
-def _title(result: Result, title, default: str) -> str:
+def figure_title(result: Result, title, default: str) -> str:
     """``title``, else the run's label or scenario name, else ``default``; plus the status
     line when the run stopped early."""
     meta = result.metadata or {}
@@ -77,7 +90,7 @@ def _log_axis(ax, err: np.ndarray) -> None:
         ax.set_ylim(bottom=max(LOG_FLOOR, positive.min() / 10))
 
 
-def _shade_work(ax, t: np.ndarray, work: np.ndarray) -> None:
+def shade_work(ax, t: np.ndarray, work: np.ndarray) -> None:
     """Light grey span over each contiguous run of ``work``, one legend entry in all. A run
     ends at the first saved instant out of work time (the switch lies in between)."""
     w = np.asarray(work, dtype=bool)
@@ -90,7 +103,7 @@ def _shade_work(ax, t: np.ndarray, work: np.ndarray) -> None:
                    label="work time" if k == 0 else None)
 
 
-def _mark_stop(ax, result: Result) -> None:
+def mark_stop(ax, result: Result) -> None:
     """Vertical red line where an early-stopped run ended."""
     if not result.status.ok:
         ax.axvline(result.status.t, color="red", lw=1.2, ls="--",
@@ -99,10 +112,10 @@ def _mark_stop(ax, result: Result) -> None:
 
 def _draw_errors(ax, result: Result, *, log: bool, labels=None) -> None:
     err = np.maximum(result.error, LOG_FLOOR) if log else result.error
-    _shade_work(ax, result.t, result.work)
-    for i, label in enumerate(_labels(result, labels)):
+    shade_work(ax, result.t, result.work)
+    for i, label in enumerate(agent_labels(result, labels)):
         ax.plot(result.t, err[:, i], lw=1.2, label=label)
-    _mark_stop(ax, result)
+    mark_stop(ax, result)
     if log:
         _log_axis(ax, result.error)
     ax.set(xlabel="t [s]", ylabel=ERROR_LABEL, xlim=(result.t_span[0], result.t_span[1]))
@@ -117,9 +130,9 @@ def plot_paths(result: Result, path, *, title=None, labels=None) -> Path:
     result._need_trajectory("plot_paths")
     if result.x.shape[-1] < 2:
         raise ValueError(f"plot_paths needs m >= 2 task coordinates, got m = {result.x.shape[-1]}.")
-    fig, (ax,) = _figure(figsize=(6.4, 5.6))
+    fig, (ax,) = new_figure(figsize=(6.4, 5.6))
     ax.plot(result.xd[:, 0], result.xd[:, 1], "k--", lw=2.5, label=r"desired $x_d$", zorder=3)
-    for i, label in enumerate(_labels(result, labels)):
+    for i, label in enumerate(agent_labels(result, labels)):
         (line,) = ax.plot(result.x[:, i, 0], result.x[:, i, 1], lw=1.2, label=label)
         c = line.get_color()
         ax.plot(*result.x[0, i, :2], "o", color=c, mec="k", ms=6, zorder=4)
@@ -133,28 +146,28 @@ def plot_paths(result: Result, path, *, title=None, labels=None) -> Path:
         ax.plot(result.x[-1, :, 0], result.x[-1, :, 1], "x", color="red", ms=9, mew=2, zorder=5)
         handles.append(Line2D([], [], ls="", marker="x", color="red", mew=2, label="stopped"))
     ax.set(xlabel=r"$x_1$ [m]", ylabel=r"$x_2$ [m]", aspect="equal",
-           title=_title(result, title, "Task-space paths"))
+           title=figure_title(result, title, "Task-space paths"))
     ax.grid(True, alpha=0.3)
     ax.legend(handles=handles, fontsize="small", loc="best")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_errors(result: Result, path, *, title=None, log=False, labels=None) -> Path:
     """||x_i(t) - x_d(t)|| of each agent over time, work time shaded (Figures 4 and 5)."""
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     _draw_errors(ax, result, log=log, labels=labels)
-    ax.set_title(_title(result, title, "Tracking errors"))
-    return _save(fig, path)
+    ax.set_title(figure_title(result, title, "Tracking errors"))
+    return save_figure(fig, path)
 
 
 def plot_error_panels(result: Result, path, *, title=None, labels=None) -> Path:
     """Tracking errors on a linear (left) and a log (right) axis in one figure."""
-    fig, axes = _figure(1, 2, figsize=(11, 4.4))
+    fig, axes = new_figure(1, 2, figsize=(11, 4.4))
     for ax, log in zip(axes, (False, True)):
         _draw_errors(ax, result, log=log, labels=labels)
         ax.set_title("log scale" if log else "linear scale", fontsize="medium")
-    fig.suptitle(_title(result, title, "Tracking errors"))
-    return _save(fig, path)
+    fig.suptitle(figure_title(result, title, "Tracking errors"))
+    return save_figure(fig, path)
 
 
 def plot_comparison(results: Sequence[Result], path, *, labels: Sequence[str], title=None,
@@ -165,7 +178,7 @@ def plot_comparison(results: Sequence[Result], path, *, labels: Sequence[str], t
     if not results or len(labels) != len(results):
         raise ValueError(f"`labels` needs one entry per result: {len(labels)} labels for "
                          f"{len(results)} results ({labels!r}).")
-    fig, (ax,) = _figure()
+    fig, (ax,) = new_figure()
     for res, label in zip(results, labels):
         err = res.error.max(axis=1)
         if log:
@@ -181,7 +194,7 @@ def plot_comparison(results: Sequence[Result], path, *, labels: Sequence[str], t
            title=title or "Tracking error, worst agent")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_reproduction(result_by_name: Mapping[str, Result], out_dir) -> list[Path]:
@@ -200,7 +213,7 @@ def plot_compare(items, path, *, settle_time: float) -> Path:
     """Two panels on a shared time axis: max_i ||x_i - x_d|| (log y) and cumulative
     messages (log y) of each (label, result, (t, messages) or None) in ``items`` (``armsync
     compare``); T0 dashed."""
-    fig, (ax_err, ax_msg) = _figure(2, 1, figsize=(7.6, 7.2))
+    fig, (ax_err, ax_msg) = new_figure(2, 1, figsize=(7.6, 7.2))
     ax_msg.sharex(ax_err)
     errors = []
     # Scenarios with the same channels and schedule send the same: the styles keep both seen.
@@ -230,7 +243,7 @@ def plot_compare(items, path, *, settle_time: float) -> Path:
     ax_err.legend(fontsize="small")
     if ax_msg.lines:
         ax_msg.legend(fontsize="small")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_messages(result: Result, path, *, title=None, bin_s: float = 0.1) -> Path:
@@ -238,7 +251,7 @@ def plot_messages(result: Result, path, *, title=None, bin_s: float = 0.1) -> Pa
     messages marked below the curves, and the traffic over time (messages per second per
     channel, in bins of ``bin_s``), for a run with a message log."""
     log = result.communication
-    fig, (ax_err, ax_rate) = _figure(2, 1, figsize=(7.6, 6.4))
+    fig, (ax_err, ax_rate) = new_figure(2, 1, figsize=(7.6, 6.4))
     ax_rate.sharex(ax_err)
     _draw_errors(ax_err, result, log=True)
     kinds = [c.kind for c in log.channels]
@@ -263,4 +276,4 @@ def plot_messages(result: Result, path, *, title=None, bin_s: float = 0.1) -> Pa
     ax_rate.set(xlabel="t [s]", ylabel="messages / s")
     ax_rate.grid(True, alpha=0.3)
     ax_rate.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.01, 0.5))
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -63,6 +63,9 @@ class Result:
         law_events: times [s] of the control law's own events (its non-terminal triggers;
             the first ``solver.event_log``; ``stats["num_law_events"]`` counts all). Empty
             for a law without a trigger.
+        joint_limits: joints that left their (URDF) limits, first crossing of each
+            (:func:`armsync.joint_limits.joint_limit_crossings`); empty for arms without
+            limits.
         communication: what crossed the network, per channel
             (:class:`armsync.communication.log.CommunicationLog`), or None if the law does
             not say.
@@ -90,6 +93,7 @@ class Result:
     passage_counts: np.ndarray | None = None
     law_events: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     communication: object | None = None
+    joint_limits: list = dataclasses.field(default_factory=list)
 
     def __post_init__(self):
         if self.x is None and self.tracking_error is None:

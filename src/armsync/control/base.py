@@ -99,6 +99,12 @@ class AbstractLaw(eqx.Module):
         refuses |det J| = 0 only for the exact one, and statuses suggest the damped one."""
         return "exact"
 
+    def gravity_compensation(self, inputs: LawInputs, unit=None):
+        """The gravity torque the law adds (n rows), from its own model of the arms, or
+        ``None`` when it compensates with the plant's own g(q): the two then cancel exactly
+        and the engine integrates M ddq + C dq = tau_c + u (the paper's plant)."""
+        return None
+
     def state_size(self, network) -> int:
         """How many numbers of state the law keeps (0: none) for ``network``
         (:class:`armsync.engine.closed_loop.Network`: ``n_agents``, ``n_dof``,

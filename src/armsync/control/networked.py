@@ -83,7 +83,7 @@ class NetworkedControl(PinningControl):
     kind: ClassVar[str] = "networked"
     TRIGGERED: ClassVar[bool] = True
     JUMPS: ClassVar[bool] = True
-    TABLE_KEYS: ClassVar[frozenset] = TABLE_KEYS
+    TABLE_KEYS: ClassVar[frozenset] = TABLE_KEYS | PinningControl.TABLE_KEYS
     VARIABLE: ClassVar[dict] = {
         **PinningControl.VARIABLE,
         **{f"{bank}.link.{name}": "shared" for bank in BANKS
@@ -94,7 +94,7 @@ class NetworkedControl(PinningControl):
     def from_spec(cls, spec, options: Mapping, field: str = "control", context=None):
         if context is None:
             raise ScenarioError(f"{field}.law = 'networked' needs the scenario's network")
-        base = PinningControl.from_spec(spec, options, field)
+        base = PinningControl.from_spec(spec, options, field, context)
         rest = options.get("rest", "off")
         if rest not in REST_MODES:
             raise ScenarioError(f"{field}.rest = {rest!r}: expected one of "
@@ -217,6 +217,13 @@ class NetworkedControl(PinningControl):
         return ([jnp.where(exact, inputs.xd[i], xh[:, i]) for i in range(m)],
                 [jnp.where(exact, inputs.dxd[i], dxh[:, i]) for i in range(m)])
 
+    def gravity_compensation(self, inputs, unit=None):
+        """g(q) from the controller's model of the arms, where it has one (else the plant's
+        own, which cancels exactly: ``None``)."""
+        if self.model_arms is None:
+            return None
+        return self.model_arms.gravity_rows(inputs.q, unit=unit)
+
     def _kinematics(self, inputs, q, dq):
         """(x, dx, J) as the controller sees them at joint states (q, dq) (rows): from the
         plant's values when it measures them exactly and has the plant's model."""
@@ -247,7 +254,7 @@ class NetworkedControl(PinningControl):
 
         coupling, u, s = self.torques_from(jnp.ones_like(inputs.work), x, dx, dq, jac, xd,
                                            dxd, inputs.coupling, unit=unit,
-                                           neighbour_s=neighbour_s)
+                                           neighbour_s=neighbour_s, q=q)
         coupling, u = saturate(coupling, u, self.torque_limit)
         return coupling, u, s
 

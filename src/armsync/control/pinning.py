@@ -33,6 +33,7 @@ with an edge while the coupling is on. The singular watch of the engine follows 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import equinox as eqx
@@ -40,10 +41,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armsync._fastmath import gram_rows, materialize, solve_rows, transpose_times_rows
+from armsync._fastmath import (gram_rows, materialize, solve_rows, solve_spd_rows,
+                               transpose_times_rows)
 from armsync.communication.log import network_channels, streamed_log
 from armsync.control.base import LAW_KINDS, AbstractLaw, register_law
-from armsync.errors import SimulationError
+from armsync.errors import ScenarioError, SimulationError
+from armsync.validate import real, vector
 
 INVERSES = ("exact", "damped")
 SLIDING_FORMS = ("error", "reference")
@@ -130,6 +133,11 @@ class PinningControl(AbstractLaw):
         inverse: ``"exact"`` or ``"damped"``.
         damping: mu [m] of the damped inverse (ignored for ``"exact"``).
         sliding: ``"error"`` or ``"reference"``, the form of eq. (6) (module docstring).
+        posture, posture_gain: an optional null-space posture term for redundant arms
+            (m < n): u_i += -k_p (I - J_i^+ J_i)(q_i - q_bar) for every agent whose control
+            is on (work time), with q_bar = ``posture`` (n,) and k_p = ``posture_gain``.
+            It acts in the null space of J_i only (no task-space force to first order),
+            so it leaves e_i' = -lambda e_i + J_i s_i alone; None: no such term.
     """
 
     k: jnp.ndarray
@@ -139,19 +147,36 @@ class PinningControl(AbstractLaw):
     damping: jnp.ndarray
     inverse: str = eqx.field(static=True, default="exact")
     sliding: str = eqx.field(static=True, default="error")
+    posture: jnp.ndarray | None = None
+    posture_gain: jnp.ndarray | None = None
 
     kind: ClassVar[str] = "intermittent"
     VARIABLE: ClassVar[dict] = {"k": "agent", "lam": "shared", "c": "shared"}
     # Keys of [control] beyond the family's common ones (armsync.scenario.schema.ControlSpec).
-    TABLE_KEYS: ClassVar[frozenset] = frozenset()
+    TABLE_KEYS: ClassVar[frozenset] = frozenset({"posture", "posture_gain"})
 
     @classmethod
     def from_spec(cls, spec, options, field: str = "control", context=None):
         """The law of a validated ``[control]`` table (``spec``, the common fields of the
         pinning family) and its own extra keys (``options``, validated here); ``context``
         (:class:`armsync.control.base.LawContext`) is the scenario's network and x_d."""
-        return cls.build(k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
-                         inverse=spec.inverse, damping=spec.damping, sliding=spec.sliding)
+        law = cls.build(k=spec.k, pinned=spec.pinned, lam=spec.lam, c=spec.c,
+                        inverse=spec.inverse, damping=spec.damping, sliding=spec.sliding)
+        if ("posture" in options) != ("posture_gain" in options):
+            raise ScenarioError(f"{field}: posture and posture_gain go together (the "
+                                "null-space posture term needs both)")
+        if "posture" not in options:
+            return law
+        n, m = context.n_dof, context.task_dim
+        if m >= n:
+            raise ScenarioError(f"{field}.posture: the arms have {n} joints for a {m}-D task; "
+                                "a null-space posture term needs a redundant arm (m < n)")
+        posture = vector(options["posture"], f"{field}.posture", n, error=ScenarioError,
+                         what="one angle per joint")
+        gain = real(options["posture_gain"], f"{field}.posture_gain", error=ScenarioError,
+                    ge=0)
+        return dataclasses.replace(law, posture=jnp.asarray(posture),
+                                   posture_gain=jnp.asarray(gain))
 
     @classmethod
     def build(cls, *, k, pinned, lam, c, inverse="exact", damping=0.0,
@@ -199,10 +224,10 @@ class PinningControl(AbstractLaw):
             jjt = gram_rows(jac)
             for i in range(m):
                 jjt[i][i] = jjt[i][i] + self.damping**2
-            return transpose_times_rows(jac, solve_rows(jjt, v))
+            return transpose_times_rows(jac, solve_spd_rows(jjt, v))
         if m == n:
             return solve_rows(jac, v)
-        return transpose_times_rows(jac, solve_rows(gram_rows(jac), v))
+        return transpose_times_rows(jac, solve_spd_rows(gram_rows(jac), v))
 
     def torques(self, inputs, state=None, unit=None):
         """Coupling and control torques of all agents at one instant, on rows, from
@@ -214,7 +239,8 @@ class PinningControl(AbstractLaw):
             (coupling_torque, u, s), each a list of n arrays of shape (N,).
         """
         return self.torques_from(inputs.work, inputs.x, inputs.dx, inputs.dq, inputs.jac,
-                                 inputs.xd, inputs.dxd, inputs.coupling, unit=unit)
+                                 inputs.xd, inputs.dxd, inputs.coupling, unit=unit,
+                                 q=inputs.q)
 
     def sliding_variable(self, x, dx, dq, jac, xd, dxd):
         """s_i of eq. (6) of every agent (n rows), in the form ``self.sliding``, from the
@@ -228,12 +254,13 @@ class PinningControl(AbstractLaw):
         return self.solve_jacobian(jac, [dx[i] - dxd[i] + self.lam * e[i] for i in range(m)])
 
     def torques_from(self, work, x, dx, dq, jac, xd, dxd, coupling: EdgeCoupling, unit=None,
-                     neighbour_s=None):
+                     neighbour_s=None, q=None):
         """:meth:`torques` on explicit arguments: ``x``, ``dx`` m rows, ``dq`` n rows, ``jac``
         m lists of n rows, ``xd``/``dxd`` the values the agents use (as in
         :meth:`sliding_variable`). ``neighbour_s``: if given, a function from the agents' s
         (n rows) to what each receiver has of its in-neighbours' s_j, per edge (n arrays of
-        shape (E,)); by default the exact s_j (law (9))."""
+        shape (E,)); by default the exact s_j (law (9)). ``q`` (n rows) feeds the
+        null-space posture term, where the law has one."""
         m, n = len(jac), len(jac[0])
         e = [x[i] - xd[i] for i in range(m)]
         s = self.sliding_variable(x, dx, dq, jac, xd, dxd)
@@ -254,7 +281,17 @@ class PinningControl(AbstractLaw):
         pinned = on & (self.pinned > 0)
         jt_e = transpose_times_rows(jac, e)
         u = [jnp.where(pinned, -self.k * s[j] - self.lam * jt_e[j], 0.0) for j in range(n)]
+        if self.posture is not None and q is not None:
+            null = self.null_space_posture(q, jac)
+            u = [u[j] + jnp.where(on, null[j], 0.0) for j in range(n)]
         return tau_coupling, u, s
+
+    def null_space_posture(self, q, jac):
+        """-k_p (I - J^+ J)(q - q_bar) on rows (J^+ = J^T (J J^T)^{-1})."""
+        v = [q[j] - self.posture[j] for j in range(len(q))]
+        task = [sum(row[j] * v[j] for j in range(len(v))) for row in jac]
+        back = transpose_times_rows(jac, solve_spd_rows(gram_rows(jac), task))
+        return [-self.posture_gain * (v[j] - back[j]) for j in range(len(v))]
 
     def communication(self, run):
         """Law (9) streams: the leader's x_d to every agent and each s_j over its edges, in

@@ -2,7 +2,8 @@
 
     M_i(q_i) ddq_i = coupling_i + u_i - C_i(q_i, dq_i) dq_i          eqs. (7)-(9)
 
-with gravity compensated exactly. :class:`Problem` is what one run integrates; a
+with gravity compensated exactly, or, where the law compensates from its own model of the
+arms, plus ghat_i(q_i) - g_i(q_i) (:meth:`AbstractLaw.gravity_compensation`). :class:`Problem` is what one run integrates; a
 :class:`Segment` adds what is constant between two switching instants of the schedule: the
 work flag, which agents' J_i^{-1} the law uses (and the watch follows), and the sign of
 det J_i at the segment's start (the reference of the singular watch).
@@ -14,7 +15,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from armsync._fastmath import det_rows, gram_rows, materialize, matvec_rows, solve_rows, unit_like
+from armsync._fastmath import (det_rows, gram_rows, materialize, matvec_rows, solve_spd_rows,
+                               unit_like)
 from armsync.control.base import AbstractLaw, LawInputs
 from armsync.control.pinning import EdgeCoupling
 from armsync.engine.layout import joint_matrix, law_state_of, state_rows
@@ -119,7 +121,14 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state
     inputs = LawInputs(t=t, work=work, q=q, dq=dq, x=x, dx=dx, jac=jac, xd=xd, dxd=dxd,
                        ddxd=None, coupling=network.coupling, arms=network.arms)
     tau_c, u, s = problem.control.torques(inputs, state=law_state, unit=unit)
-    ddq = solve_rows(mass, [tau_c[j] + u[j] - cdq[j] for j in range(n)])
+    forces = [tau_c[j] + u[j] - cdq[j] for j in range(n)]
+    compensation = problem.control.gravity_compensation(inputs, unit=unit)
+    if compensation is not None:  # the law's model of g(q) is not the plant's
+        plant = network.arms.gravity_rows(q, unit=unit)
+        if plant is not None:
+            compensation = [compensation[j] - plant[j] for j in range(n)]
+        forces = [forces[j] + compensation[j] for j in range(n)]
+    ddq = solve_spd_rows(mass, forces)
     effort = sum(uj**2 for uj in u)
     signals = dict(x=x, dx=dx, xd=xd, dxd=dxd, u=u, coupling=tau_c, s=s, ddq=ddq,
                    manip=jnp.abs(jacobian_measure(jac)), work=work, inputs=inputs)

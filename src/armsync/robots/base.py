@@ -83,6 +83,19 @@ class AbstractArm(eqx.Module):
         """A short phrase for messages, e.g. "a 2-link arm with task 'position'"."""
 
     # --- optional hooks -----------------------------------------------------------------
+    def gravity_rows(self, q, unit=None):
+        """g(q) = dU/dq on rows (n arrays) [N m], or ``None`` for a model without gravity.
+        The plant feels it; a law that compensates with the plant's model cancels it
+        exactly (:meth:`armsync.control.base.AbstractLaw.gravity_compensation`)."""
+        return None
+
+    def joint_box(self):
+        """(lower, upper) per joint, the box design searches sample: [-pi, pi) by default;
+        a model with joint limits narrows it."""
+        import numpy as np
+
+        return np.full(self.n_dof, -np.pi), np.full(self.n_dof, np.pi)
+
     def reach(self):
         """Distance from the base beyond which no task point is reachable, or ``None``."""
         return None

@@ -236,6 +236,18 @@ class PlanarArm(AbstractArm):
         lever = self.gravity * (self.link_masses @ self._lever_arms())  # sum_k m_k g r[k, a]
         return _upper_ones(self.n_dof) @ (lever * jnp.cos(phi))
 
+    def gravity_rows(self, q, unit=None):
+        """g(q) of :meth:`gravity_torque` on rows: g_i = sum_{a >= i} G_a cos(phi_a) with
+        G_a = g (m_a lc_a + l_a sum_{k > a} m_k)."""
+        n = self.n_dof
+        phi, _, c = self._angles(q, unit)
+        m, l, lc = self.link_masses, self.link_lengths, self.com_distances
+        terms = []
+        for a in range(n):
+            lever = m[..., a] * lc[..., a] + sum(m[..., k] * l[..., a] for k in range(a + 1, n))
+            terms.append(self.gravity * lever * c[a])
+        return [_tail(terms, i) for i in range(n)]
+
     def kinetic_energy(self, q: jnp.ndarray, dq: jnp.ndarray) -> jnp.ndarray:
         """1/2 dq^T M(q) dq [J]."""
         return 0.5 * dq @ self.mass_matrix(q) @ dq

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from armsync.engine import simulate
+from armsync.joint_limits import joint_limit_crossings
 from armsync.result import Result
+from armsync.robots.urdf import joint_names
 from armsync.scenario.schema import Scenario, build_control, build_network
 from armsync.versions import versions
 
@@ -30,8 +34,9 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         versions=versions(),
         label=label(scenario),
     )
-    return simulate(
-        build_network(scenario),
+    network = build_network(scenario)
+    result = simulate(
+        network,
         build_control(scenario),
         scenario.schedule,
         scenario.desired,
@@ -44,6 +49,20 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         progress=progress,
         metadata=metadata,
     )
+    return _with_joint_limits(result, scenario, network.arms)
+
+
+def _with_joint_limits(result: Result, scenario: Scenario, arms) -> Result:
+    """The result with the joints that left their URDF limits (arms that have limits and
+    a saved trajectory only)."""
+    lower, upper = getattr(arms, "lower", None), getattr(arms, "upper", None)
+    if lower is None or not result.has_trajectory:
+        return result
+    names = [joint_names(scenario.raw["robots"][r], f"robots.{r}")
+             for r in scenario.robot_names]
+    crossings = joint_limit_crossings(result.t, result.q, np.asarray(lower), np.asarray(upper),
+                                      names)
+    return dataclasses.replace(result, joint_limits=crossings)
 
 
 def label(scenario: Scenario) -> str:

@@ -138,7 +138,24 @@ def load_scenario(source: str | Path | Mapping) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{name}: not valid TOML: {exc}") from None
+    if Path(name).is_file():
+        data = _with_absolute_paths(data, Path(name).resolve().parent)
     return scenario_from_dict(data, source_name=name)
+
+
+def _with_absolute_paths(data: dict, folder: Path) -> dict:
+    """``[robots.NAME] path`` (a URDF file) is relative to the scenario file: made absolute
+    here, so that the scenario's tables (written back by ``armsync design`` or a sweep into
+    another folder) keep pointing at the same file."""
+    robots = data.get("robots")
+    if not isinstance(robots, Mapping):
+        return data
+    fixed = {}
+    for name, table in robots.items():
+        if isinstance(table, Mapping) and isinstance(table.get("path"), str):
+            table = {**table, "path": str(folder / table["path"])}
+        fixed[name] = table
+    return {**data, "robots": fixed}
 
 
 def _read_source(source) -> tuple[str, str]:
