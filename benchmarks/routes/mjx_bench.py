@@ -9,7 +9,7 @@ Variants:
 """
 import pathlib
 HERE = pathlib.Path(__file__).resolve().parent
-import argparse, os, time, statistics
+import argparse, os, time
 import numpy as np
 import jax
 jax.config.update("jax_enable_x64", os.environ.get("MJX_X64", "1") == "1")  # MJX_X64=0 only for diagnosis
