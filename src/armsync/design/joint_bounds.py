@@ -12,11 +12,24 @@ Joint-space bounds (Property 3.2 and the constants of eq. (14)): for each arm
   folded), which is why J^{-1} is not bounded over the whole joint space (Section 3.1 assumes
   it is).
 
-M, ||J|| and the singular values of J do not depend on q1 (J(q) = blockdiag(R(q1), 1) J(0,
-q2..qn)), and the joints are revolute without limits, so each bound is an extremum over the
-torus [-pi, pi)^(n-1) of q2..qn: a uniform grid for n = 2, a scrambled Sobol sample for n >= 3,
-then local refinement (L-BFGS-B on the smooth squared quantities) from the best few samples.
-Joint-space extrema are reported with q1 = 0.
+The search covers the arm's joint box (:meth:`AbstractArm.joint_box`): the torus
+[-pi, pi)^n for revolute joints without limits, the URDF limits for a
+:class:`~armsync.robots.UrdfArm` (a revolute joint whose range spans a full turn or more is
+searched, and reported, on one turn: M and J are 2 pi periodic in it). For the planar arm M,
+||J|| and the singular values of J do not depend on q1 (J(q) = blockdiag(R(q1), 1) J(0,
+q2..qn); ``FIRST_JOINT_SYMMETRY``), so each bound is an extremum over q2..qn and is reported
+with q1 = 0. The search: a uniform grid for one searched joint, a scrambled Sobol sample of
+the box for more, then local refinement (L-BFGS-B on the smooth squared quantities, bounded
+by the limits of the limited joints, angles of full-turn joints wrapped) from the best few
+samples.
+
+For a redundant arm (m < n) J is m x n: Jbar is its largest singular value sigma_max(J) =
+||J||_2 (what (21) uses: x^T J s <= ||J||_2 |x| |s|) and "min sigma(J)" the smallest of its m
+singular values (0 exactly where J loses row rank).
+
+M(q) and the singular values of J(q) do not depend on where a URDF arm's base stands, nor on
+gravity (and for the position task not on how the base is turned: J -> R_b J), so arms that
+differ only there share one computation (:func:`bounds_key`).
 
 Bounds along the desired trajectory are in :mod:`armsync.design.trajectory_bounds`, along a
 simulated run in :mod:`armsync.design.run_bounds`.
@@ -31,6 +44,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,9 +67,11 @@ class Extremum:
 
     Attributes:
         value: the extremal value (SI: kg m^2 for M, m for J of a position task).
-        q: joint angles [rad] where it is attained. For joint-space extrema q1 = 0 by
-            convention (the quantity does not depend on q1) and q2..qn lie in [-pi, pi);
-            for time-indexed extrema q is the configuration at time ``t``.
+        q: joint coordinates [rad, or m for a prismatic joint] where it is attained. For
+            joint-space extrema q lies in the arm's joint box (full-turn joints in one turn,
+            [-pi, pi) where the box allows), with q1 = 0 by convention for a model with
+            ``FIRST_JOINT_SYMMETRY`` (the quantity does not depend on q1); for
+            time-indexed extrema q is the configuration at time ``t``.
         t: time [s] for extrema over a trajectory, else None.
         agent: 1-based agent for network or per-agent extrema, else None.
     """
@@ -82,10 +98,12 @@ class RobotBounds:
         jacobian_max: Jbar_i = max_q ||J(q)||_2.
         jacobian_min_singular: min_q sigma_min(J(q)); 0 at a stretched/folded arm.
         n_dof, task: the arm.
-        method: ``"grid"`` (uniform in q2, n = 2) or ``"sobol"`` (scrambled, n >= 3).
+        method: ``"grid"`` (one searched joint) or ``"sobol"`` (scrambled, more joints).
         samples: number of global samples evaluated.
         seed: seed of the Sobol sample (None for the grid).
         refined: whether local refinement ran.
+        joint_box: the (lower, upper) box searched per joint when some joint is limited
+            (None: every joint revolute over a full turn, the torus).
     """
 
     mass_max: Extremum
@@ -99,13 +117,18 @@ class RobotBounds:
     samples: int
     seed: int | None
     refined: bool
+    joint_box: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     def to_dict(self) -> dict:
-        return dict(
+        out = dict(
             **{name: getattr(self, name).to_dict() for name in _BOUND_NAMES},
             n_dof=self.n_dof, task=self.task, method=self.method, samples=self.samples,
             seed=self.seed, refined=self.refined,
         )
+        if self.joint_box is not None:
+            out["joint_box"] = dict(lower=list(self.joint_box[0]),
+                                    upper=list(self.joint_box[1]))
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,9 +222,78 @@ def _exact_values(arm, zs):
     return jax.vmap(one)(zs)
 
 
-def _wrap(angles):
-    """Angles into [-pi, pi)."""
-    return (np.asarray(angles) + np.pi) % (2 * np.pi) - np.pi
+@dataclasses.dataclass(frozen=True)
+class _SearchBox:
+    """The box searched for the joints searched (q2..qn under FIRST_JOINT_SYMMETRY).
+
+    ``lower`` (d,) and ``width`` (d,) give the box, ``circle`` (d,) marks the joints searched
+    on one turn [lower, lower + 2 pi) (``width`` exactly 2 pi there, angles wrapped), the
+    others are the intervals [lower, upper] (limits of L-BFGS-B, never wrapped; ``upper``
+    is the limit itself, not lower + width, which may round above it)."""
+
+    lower: np.ndarray
+    width: np.ndarray
+    circle: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def torus(self) -> bool:
+        return bool(np.all(self.circle))
+
+    def wrap(self, z):
+        """Points into the box: full-turn joints wrapped into their turn, limited ones
+        clipped (L-BFGS-B keeps them inside; clipping only removes round-off)."""
+        z = np.asarray(z, dtype=float)
+        wrapped = (z - self.lower) % (2 * np.pi) + self.lower
+        clipped = np.clip(z, self.lower, self.upper)
+        return np.where(self.circle, wrapped, clipped)
+
+    def scaled_difference(self, a, b):
+        """a - b per joint, wrapped on full-turn joints, scaled so the box is 2 pi wide."""
+        diff = np.asarray(a) - np.asarray(b)
+        diff = np.where(self.circle, (diff + np.pi) % (2 * np.pi) - np.pi, diff)
+        return diff * (2 * np.pi / self.width)
+
+    def lbfgsb_bounds(self):
+        """L-BFGS-B bounds: None when every joint is a full turn (unbounded search)."""
+        if self.torus:
+            return None
+        return [(None, None) if c else (float(lo), float(hi))
+                for lo, hi, c in zip(self.lower, self.upper, self.circle)]
+
+
+def _search_box(arm: AbstractArm) -> tuple[_SearchBox, tuple | None]:
+    """The box of the searched joints, and the arm's full (lower, upper) box for the report
+    (None when every joint is a full turn)."""
+    lower, upper = (np.asarray(v, dtype=float).reshape(-1) for v in arm.joint_box())
+    n = arm.n_dof
+    if lower.shape != (n,) or upper.shape != (n,) or not (
+            np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(upper > lower)):
+        raise DesignError(f"{type(arm).__name__}.joint_box() = ({lower.tolist()}, "
+                          f"{upper.tolist()}): expected finite (n,) arrays with lower < upper "
+                          f"for the {n} joints")
+    revolute = _revolute_joints(arm)
+    # a full turn or more is one turn (M and J are 2 pi periodic in a revolute angle); a
+    # range short of it by any amount is an interval, searched up to its limits
+    circle = revolute & (upper - lower >= 2 * np.pi)
+    # one turn: [-pi, pi) when the range holds it, else the turn from the lower limit
+    start = np.where(circle & (lower <= -np.pi) & (upper >= np.pi), -np.pi, lower)
+    lo = np.where(circle, start, lower)
+    width = np.where(circle, 2 * np.pi, upper - lower)
+    report = None if np.all(circle) else (tuple(map(float, lower)), tuple(map(float, upper)))
+    first = 1 if arm.FIRST_JOINT_SYMMETRY else 0
+    hi = np.where(circle, lo + width, upper)
+    return _SearchBox(lo[first:], width[first:], circle[first:], hi[first:]), report
+
+
+def _revolute_joints(arm: AbstractArm) -> np.ndarray:
+    """(n,) True for revolute joints: all of them unless the model says which are prismatic
+    (a ``prismatic`` (n,) array field, as :class:`~armsync.robots.UrdfArm` has), and a
+    prismatic coordinate is never wrapped."""
+    prismatic = getattr(arm, "prismatic", None)
+    if prismatic is None:
+        return np.ones(arm.n_dof, dtype=bool)
+    return np.asarray(prismatic, dtype=float).reshape(arm.n_dof) == 0
 
 
 def robot_bounds(arm: AbstractArm, *, samples: int = 16384, seed: int = 0,
@@ -209,12 +301,16 @@ def robot_bounds(arm: AbstractArm, *, samples: int = 16384, seed: int = 0,
     """Joint-space bounds of one arm: Mbar_i, min eig M, min ||M||, Jbar_i, min sigma(J).
 
     Implements the constants of Property 3.2 and eq. (14) (see the module docstring for which
-    lower bound of M the proof of Theorem 4.1 needs). Global search over the revolute
-    joints in [-pi, pi): q2..qn (q1 = 0) for a model with ``FIRST_JOINT_SYMMETRY``, all of q
-    otherwise. One searched angle: a uniform grid of ``samples`` points; more: a scrambled
-    Sobol sample (seeded by ``seed``) of ``samples`` rounded up to a power of two.
-    With ``refine``, L-BFGS-B (exact gradients, angles wrapped afterwards) from the
+    lower bound of M the proof of Theorem 4.1 needs). Global search over the arm's joint box
+    (:meth:`AbstractArm.joint_box`; [-pi, pi) per revolute joint without limits): q2..qn
+    (q1 = 0) for a model with ``FIRST_JOINT_SYMMETRY``, all of q otherwise. One searched
+    joint: a uniform grid of ``samples`` points (a full turn without its end point, a limited
+    range with both ends); more: a scrambled Sobol sample of the box (seeded by ``seed``) of
+    ``samples`` rounded up to a power of two. With ``refine``, L-BFGS-B (exact gradients,
+    bounded by the limits of limited joints, full-turn angles wrapped afterwards) from the
     ``N_STARTS`` best well-separated samples of each bound; the best point found is kept.
+    The 7-joint Panda with the defaults: 5 to 10 s on 2 busy cores, once compiled (the
+    16384 Sobol points take well under 1 s; the 25 L-BFGS-B runs the rest).
     """
     check_arm(arm, "arm")
     samples = check_int(samples, "samples", minimum=16)
@@ -222,46 +318,60 @@ def robot_bounds(arm: AbstractArm, *, samples: int = 16384, seed: int = 0,
         raise DesignError(f"seed = {seed!r}: expected an int")
     if not isinstance(refine, bool):
         raise DesignError(f"refine = {refine!r}: expected True or False")
-    d = arm.n_dof - 1 if arm.FIRST_JOINT_SYMMETRY else arm.n_dof
+    box, report_box = _search_box(arm)
+    d = len(box.lower)
     if d == 1:
         method, used_seed = "grid", None
-        zs = (-np.pi + 2 * np.pi * np.arange(samples) / samples)[:, None]
+        if box.torus:
+            zs = (box.lower[0] + 2 * np.pi * np.arange(samples) / samples)[:, None]
+        else:
+            zs = np.linspace(box.lower[0], box.lower[0] + box.width[0], samples)[:, None]
     else:
         method, used_seed = "sobol", int(seed)
         m = math.ceil(math.log2(samples))
         sobol = qmc.Sobol(d, scramble=True, rng=np.random.default_rng(int(seed)))
-        zs = -np.pi + 2 * np.pi * sobol.random_base2(m)
+        zs = box.lower + box.width * sobol.random_base2(m)
     objectives = in_chunks(_sampled_objectives, (arm,), (zs,))
     spacing = 2 * np.pi / len(zs) ** (1.0 / d)
     found = {}
     for name, (k, sign) in _OBJECTIVES.items():
-        starts = _separated_best(zs, sign * objectives[:, k], 4 * spacing)
+        starts = _separated_best(box, zs, sign * objectives[:, k],
+                                 _start_separation(spacing))
         points = [zs[i] for i in starts]
         if refine:
-            points += [_refine(arm, zs[i], k, sign) for i in starts]
-        points = _wrap(np.stack(points))
+            points += [_refine(arm, box, zs[i], k, sign) for i in starts]
+        points = box.wrap(np.stack(points))
         values = in_chunks(_exact_values, (arm,), (points,))[:, _BOUND_NAMES.index(name)]
         best = int(np.nanargmin(sign * values))
         q_best = np.asarray(_full_q(arm, jnp.asarray(points[best])))
         found[name] = Extremum(float(values[best]), tuple(map(float, q_best)))
     return RobotBounds(**found, n_dof=arm.n_dof, task=arm.task_name, method=method,
-                       samples=len(zs), seed=used_seed, refined=refine)
+                       samples=len(zs), seed=used_seed, refined=refine, joint_box=report_box)
 
 
-
-def _separated_best(zs, scores, min_distance, pool=512):
+def _separated_best(box, zs, scores, min_distance, pool=512):
     """Indices of up to N_STARTS lowest scores, pairwise farther apart than ``min_distance``
-    on the torus (max-norm), so the starts are not all the neighbours of one optimum."""
+    (max-norm, on the torus for full-turn joints, limited ranges scaled to 2 pi), so the
+    starts are not all the neighbours of one optimum."""
     chosen = []
     for i in np.argsort(scores)[:pool]:
-        if all(np.max(np.abs(_wrap(zs[i] - zs[j]))) > min_distance for j in chosen):
+        if all(np.max(np.abs(box.scaled_difference(zs[i], zs[j]))) > min_distance
+               for j in chosen):
             chosen.append(int(i))
             if len(chosen) == N_STARTS:
                 break
     return chosen
 
 
-def _refine(arm, z0, k, sign):
+def _start_separation(spacing: float) -> float:
+    """How far apart the refinement starts must be: 4 sample spacings, or a quarter turn
+    (pi/2, in the scaled max-norm of :func:`_separated_best`) when 4 spacings reach pi,
+    farther than two points of a full turn can be apart (a sparse sample of many joints: 7
+    joints, 16384 samples give 4 x 2 pi / 4), where 4 spacings would leave a single start."""
+    return 4 * spacing if 4 * spacing < np.pi else np.pi / 2
+
+
+def _refine(arm, box, z0, k, sign):
     def fun(z):
         values, jac = (np.asarray(a) for a in _objectives_and_jacobian(arm, jnp.asarray(z)))
         return sign * float(values[k]), sign * jac[k]
@@ -269,8 +379,31 @@ def _refine(arm, z0, k, sign):
     # gtol/ftol far below the defaults: sigma_min^2 ~ a dz^2 near its zero, and the default
     # gtol 1e-5 would stop at dz ~ 1e-5, i.e. sigma_min ~ 1e-5 instead of ~1e-12.
     res = optimize.minimize(fun, np.asarray(z0, dtype=float), jac=True, method="L-BFGS-B",
+                            bounds=box.lbfgsb_bounds(),
                             options=dict(gtol=1e-14, ftol=1e-16, maxiter=200))
     return res.x if np.all(np.isfinite(res.x)) else np.asarray(z0, dtype=float)
+
+
+def bounds_key(arm: AbstractArm) -> tuple:
+    """A key equal for arms whose joint-space bounds are the same computation: the model,
+    its structure and its parameters, less what M(q) and the singular values of J(q) do not
+    depend on. For a :class:`~armsync.robots.UrdfArm` that is the base's position and gravity
+    (every task; the task map is a point's position or the tool's orientation, and only its
+    derivative enters J), the base's rotation and the orientation reference too for the
+    "position" task (J -> R_b J, M unchanged). Other models: every parameter."""
+    from armsync.robots import UrdfArm
+
+    if isinstance(arm, UrdfArm):
+        neutral = dict(base_translation=np.zeros(3), gravity=np.zeros(3))
+        if arm.task == "position":
+            neutral.update(base_rotation=np.eye(3), reference=np.eye(3))
+        present = {k: v for k, v in neutral.items() if hasattr(arm, k)}
+        if present:
+            arm = eqx.tree_at(lambda a: [getattr(a, k) for k in present], arm,
+                              [jnp.asarray(v, dtype=jnp.asarray(getattr(arm, k)).dtype)
+                               for k, v in present.items()])
+    leaves, treedef = jax.tree_util.tree_flatten(arm)
+    return (type(arm), treedef, *(np.asarray(leaf).tobytes() for leaf in leaves))
 
 
 def network_bounds(arms: Sequence[AbstractArm] | AbstractArm, *, samples: int = 16384,
@@ -279,13 +412,13 @@ def network_bounds(arms: Sequence[AbstractArm] | AbstractArm, *, samples: int = 
     Jbar = max_i Jbar_i, each with the first agent (1-based) attaining it.
 
     ``arms``: one arm per agent, or one stacked arm (:func:`armsync.robots.stack_arms`).
-    Agents whose arms are equal (one model, the same parameters) share one computation.
+    Agents whose arms have the same bounds (one model, the same parameters, up to what the
+    bounds do not depend on: :func:`bounds_key`) share one computation.
     """
     agents = agent_arms(arms, "arms")
     keys, robots, groups = [], [], []
     for i, arm in enumerate(agents):
-        leaves, treedef = jax.tree_util.tree_flatten(arm)
-        key = (type(arm), treedef, *(np.asarray(leaf).tobytes() for leaf in leaves))
+        key = bounds_key(arm)
         if key in keys:
             groups[keys.index(key)].append(i + 1)
         else:

@@ -6,9 +6,12 @@ eq. (5)). The theorem needs delta valid for all time; the estimate is a maximum 
 instants and is labelled as such. The estimate on the ideal motion x_i = x_d is in
 :mod:`armsync.design.trajectory_bounds`.
 
+Redundant arms (m < n) are handled by both: sigma_min is the smallest of the m singular
+values, and Delta_i uses the right pseudo-inverse J^+ in the "reference" form of eq. (6)
+(:func:`delta_from_result`).
+
 Bad arguments raise :class:`~armsync.errors.DesignError`; an arm that is not one
-:class:`AbstractArm`, or is redundant where a square Jacobian is needed, raises
-:class:`~armsync.errors.RobotError`. Both are ``ValueError``.
+:class:`AbstractArm` raises :class:`~armsync.errors.RobotError`. Both are ``ValueError``.
 """
 
 from __future__ import annotations
@@ -25,7 +28,6 @@ from armsync.design.bound_checks import (
     CHUNK,
     agent_arms,
     check_desired,
-    check_square,
     in_chunks,
 )
 from armsync.design.joint_bounds import Extremum
@@ -34,7 +36,8 @@ from armsync.errors import DesignError
 from armsync.robots import AbstractArm, stack_arms
 
 # delta_from_result skips saved instants where |det J_i| is below this (m^2 for the 2-link
-# position task): J_i^{-1} in eq. (5) is not defined there.
+# position task): J_i^{-1} in eq. (5) is not defined there. For a redundant arm the same
+# threshold applies to sqrt(det(J_i J_i^T)), the product of its m singular values.
 DET_THRESHOLD = 1e-9
 
 
@@ -127,11 +130,31 @@ def _desired_positions(desired, t):
     return jax.vmap(desired.position)(t)
 
 
+def _pinv_solve(jac, v):
+    """J^+ v = J^T (J J^T)^{-1} v (the exact inverse of the law for a redundant arm)."""
+    return jac.T @ jnp.linalg.solve(jac @ jac.T, v)
+
+
+def _redundant_delta(arm, q_i, dq_i, x_d, x_d_dot, x_d_ddot, lam):
+    """Delta_i and sqrt(det(J J^T)) of a redundant arm in the reference form of eq. (6):
+    r_i = J^+ (x_d' - lam e_i), r_i' = d/dt r_i along the state (a jvp of J^+ along dq_i, plus
+    J^+ (x_d'' - lam (x_i' - x_d'))), Delta_i = M r_i' + C(q_i, dq_i) r_i."""
+    jac = arm.jacobian(q_i)
+    v = x_d_dot - lam * (arm.position(q_i) - x_d)
+    r, pinv_dot_v = jax.jvp(lambda qq: _pinv_solve(arm.jacobian(qq), v), (q_i,), (dq_i,))
+    r_dot = pinv_dot_v + _pinv_solve(jac, x_d_ddot - lam * (jac @ dq_i - x_d_dot))
+    delta = arm.mass_matrix(q_i) @ r_dot + arm.coriolis(q_i, dq_i) @ r
+    return delta, jnp.sqrt(jnp.abs(jnp.linalg.det(jac @ jac.T)))
+
+
 @jax.jit
 def _delta_series(arms, desired, lam, t, q, dq):
-    """(T, N, n) Delta_i and (T, N) det J_i along saved states (eqs. (5), (10))."""
+    """(T, N, n) Delta_i and (T, N) det J_i along saved states (eqs. (5), (10)); for a
+    redundant arm (m < n) :func:`_redundant_delta` and sqrt(det(J J^T))."""
 
     def agent(arm, q_i, dq_i, x_d, x_d_dot, x_d_ddot):
+        if arm.task_dim < arm.n_dof:
+            return _redundant_delta(arm, q_i, dq_i, x_d, x_d_dot, x_d_ddot, lam)
         jac = arm.jacobian(q_i)
         e = arm.position(q_i) - x_d
         x_dot = jac @ dq_i
@@ -157,11 +180,15 @@ def delta_from_result(result, arms: Sequence[AbstractArm] | AbstractArm, desired
 
     ``result``: a :class:`armsync.result.Result` (or anything with ``t``, ``q``, ``dq``;
     a ``xd`` (T, m) attribute, if present, is checked against ``desired``); ``arms``: one arm
-    per agent or one stacked arm, square Jacobians only; ``lam``: the lambda of the run.
+    per agent or one stacked arm; ``lam``: the lambda of the run.
+
+    Redundant arms (m < n): r_i = J_i^+ (x_d' - lam e_i) with the right pseudo-inverse, the
+    "reference" form of eq. (6) (s_i = dq_i - r_i), in which M s' + C s = tau - Delta_i
+    holds with Delta_i = M r_i' + C r_i exactly as for a square arm; the "error" form
+    s_i = J^+ (de_i + lam e_i) differs from dq_i - r_i by (I - J^+ J) dq_i and has no such
+    Delta. Instants with sqrt(det(J_i J_i^T)) < ``DET_THRESHOLD`` are skipped.
     """
     agents = agent_arms(arms, "arms")
-    for i, arm in enumerate(agents):
-        check_square(arm, "delta_from_result", field=f"arms[{i + 1}]")
     check_desired(desired, agents[0])
     if isinstance(lam, bool) or not isinstance(lam, (int, float, np.floating, np.integer)) \
             or not (math.isfinite(lam) and lam > 0):

@@ -12,6 +12,17 @@ task "position", 3 links with "pose") has det J = l1 l2 sin q2 and, at each reac
 solution (mod 2 pi) on each side of det J = 0. Branches are therefore named by the sign of
 det J: ``"det J > 0"`` is q2 in (0, pi), the "elbow" branch of the paper scenarios' q0.
 
+Redundant arms (m < n, e.g. a 7-joint arm with a 3-D position task): x_d(t) has a whole
+(n - m)-dimensional family of inverse kinematics solutions, so there are no branches and no
+single ideal motion. What is computed instead, given a start configuration per agent
+(``q_start``), is the **nominal motion** (:func:`nominal_motion`): the motion on x = x_d with
+the least-norm joint velocity q' = J^+ x_d' (J^+ = J^T (J J^T)^{-1}, the exact inverse of
+the law for a redundant arm, so this is the motion with s_i = 0 and e_i = 0 in the
+"reference" form of eq. (6)), from the solution of x_d(t0) that Gauss-Newton least-norm
+steps reach from q_start. It is one motion among the possible ones; its sigma_min(J) and
+Delta are labelled as on it. Without ``q_start`` a redundant arm raises
+:class:`~armsync.errors.RobotError`.
+
 Bad arguments raise :class:`~armsync.errors.DesignError`; an arm that is not one
 :class:`AbstractArm`, or is redundant where a square Jacobian is needed, raises
 :class:`~armsync.errors.RobotError`. Both are ``ValueError``.
@@ -55,6 +66,14 @@ IK_DAMPING = 1e-10
 IK_MAX_STEP = 0.5  # rad
 IK_TOL = 1e-9
 
+# Nominal motion of a redundant arm: q' = J^+ (x_d' - NOMINAL_GAIN e) integrated by classical
+# Runge-Kutta with NOMINAL_SUBSTEPS steps between samples. e stays at the integration error
+# (~1e-12 m for a 5 ms sample step on the paper-scale trajectories), the feedback keeps it
+# there; a sample counts as on x_d while |e| < NOMINAL_TOL [m].
+NOMINAL_GAIN = 10.0  # 1/s
+NOMINAL_SUBSTEPS = 2
+NOMINAL_TOL = 1e-6
+
 
 # --- result types -----------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +107,12 @@ class IdealMotion:
         delta: (B, T, n) Delta = M(q_d) q_d'' + C(q_d, q_d') q_d' [N m] (eq. (10) with
             x_i = x_d, so r_i = q_d' and r_i' = q_d'').
         ik_method: how q_d was found.
+        nominal: True for the nominal motion of a redundant arm (:func:`nominal_motion`):
+            one "branch" per start configuration, not per IK branch.
+        task_error: (B, T) |h(q_d) - x_d| [m] of the nominal motion (None for IK branches,
+            solved to IK_TOL).
+        outside_box: (B,) samples of the nominal motion outside the arm's joint box (its
+            limits; the law does not enforce them), None for IK branches.
     """
 
     ts: np.ndarray
@@ -100,15 +125,22 @@ class IdealMotion:
     sigma_min: np.ndarray
     delta: np.ndarray
     ik_method: str
+    nominal: bool = False
+    task_error: np.ndarray | None = None
+    outside_box: np.ndarray | None = None
 
     def to_dict(self) -> dict:
-        return dict(
+        out = dict(
             ts=_float_lists(self.ts), branches=list(self.branches),
             reachable=self.reachable.tolist(), solved=self.solved.tolist(),
             q=_float_lists(self.q), dq=_float_lists(self.dq), ddq=_float_lists(self.ddq),
             sigma_min=_float_lists(self.sigma_min), delta=_float_lists(self.delta),
             ik_method=self.ik_method,
         )
+        if self.nominal:
+            out.update(nominal=True, task_error=_float_lists(self.task_error),
+                       outside_box=[int(v) for v in self.outside_box])
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,6 +242,14 @@ def _ik_numeric(arm: AbstractArm, x, seeds):
     return jnp.stack(picked), jnp.stack(solved), jnp.any(converged)
 
 
+def _wrap_revolute(arm: AbstractArm, qs):
+    """Revolute joint angles into [-pi, pi); prismatic coordinates (a model's ``prismatic``
+    (n,) field, as :class:`~armsync.robots.UrdfArm` has) as they are."""
+    wrapped = jnp.mod(qs + jnp.pi, 2 * jnp.pi) - jnp.pi
+    prismatic = getattr(arm, "prismatic", None)
+    return wrapped if prismatic is None else jnp.where(prismatic > 0, qs, wrapped)
+
+
 def _motion_at(arm: AbstractArm, q, x_dot, x_ddot):
     """q_d', q_d'', sigma_min(J), Delta at one configuration of the ideal motion."""
     jac = arm.jacobian(q)
@@ -229,7 +269,7 @@ def _ideal_motion_arrays(arm, desired, ts):
         x, x_dot, x_ddot = desired.evaluate(t)
         closed = arm.inverse_kinematics(x)
         qs, solved, reachable = closed if closed is not None else _ik_numeric(arm, x, seeds)
-        qs = jnp.mod(qs + jnp.pi, 2 * jnp.pi) - jnp.pi  # report q_d in [-pi, pi)
+        qs = _wrap_revolute(arm, qs)  # report revolute q_d in [-pi, pi)
         dq, ddq, sigma, delta = jax.vmap(lambda q: _motion_at(arm, q, x_dot, x_ddot))(qs)
         return qs, dq, ddq, sigma, delta, solved, reachable
 
@@ -272,41 +312,200 @@ def ideal_motion(arm: AbstractArm, desired: Trajectory, ts) -> IdealMotion:
     )
 
 
+# --- the nominal motion of a redundant arm --------------------------------------------------
+def _pinv_solve(jac, v):
+    """J^+ v = J^T (J J^T)^{-1} v for a full-row-rank m x n J (NaN/inf where rank drops)."""
+    return jac.T @ jnp.linalg.solve(jac @ jac.T, v)
+
+
+def _ik_from(arm: AbstractArm, x, q0):
+    """Gauss-Newton least-norm steps q <- q - J^+ (h(q) - x) from q0 (clipped to IK_MAX_STEP
+    rad): the solution of h(q) = x that the resolved-rate flow reaches from q0."""
+    def step(_, q):
+        dq = -_pinv_solve(arm.jacobian(q), _ik_residual(arm, q, x))
+        norm = jnp.linalg.norm(dq)
+        return q + dq * jnp.minimum(1.0, IK_MAX_STEP / jnp.maximum(norm, 1e-300))
+
+    return lax.fori_loop(0, IK_ITERATIONS, step, q0)
+
+
+def _nominal_rate(arm, desired, t, q):
+    x, x_dot, _ = desired.evaluate(t)
+    return _pinv_solve(arm.jacobian(q), x_dot - NOMINAL_GAIN * (arm.position(q) - x))
+
+
+@jax.jit
+def _nominal_path(arm, desired, ts, q_start):
+    """(T, n) q of the nominal motion from the IK solution of x_d(ts[0]) reached from q_start;
+    classical RK4 with NOMINAL_SUBSTEPS steps between samples."""
+    q0 = _ik_from(arm, desired.position(ts[0]), q_start)
+
+    def between(q, span):
+        ta, tb = span
+        h = (tb - ta) / NOMINAL_SUBSTEPS
+        for k in range(NOMINAL_SUBSTEPS):
+            t = ta + k * h
+            k1 = _nominal_rate(arm, desired, t, q)
+            k2 = _nominal_rate(arm, desired, t + h / 2, q + h / 2 * k1)
+            k3 = _nominal_rate(arm, desired, t + h / 2, q + h / 2 * k2)
+            k4 = _nominal_rate(arm, desired, t + h, q + h * k3)
+            q = q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return q, q
+
+    _, rest = lax.scan(between, q0, (ts[:-1], ts[1:]))
+    return jnp.concatenate([q0[None], rest])
+
+
+@jax.jit
+def _nominal_terms(arm, desired, ts, qs):
+    """Per sample of a nominal path: q' = J^+ x_d', q'' = d/dt (J^+ x_d') (a jvp of J^+ along
+    q', plus J^+ x_d''), sigma_min(J), Delta = M q'' + C(q, q') q' and |h(q) - x_d|."""
+
+    def at(t, q):
+        x, x_dot, x_ddot = desired.evaluate(t)
+        dq, jdot_term = jax.jvp(lambda qq: _pinv_solve(arm.jacobian(qq), x_dot), (q,),
+                                (_pinv_solve(arm.jacobian(q), x_dot),))
+        ddq = jdot_term + _pinv_solve(arm.jacobian(q), x_ddot)
+        delta = arm.mass_matrix(q) @ ddq + arm.coriolis(q, dq) @ dq
+        sigma = jnp.linalg.svd(arm.jacobian(q), compute_uv=False)[-1]
+        error = jnp.linalg.norm(_ik_residual(arm, q, x))
+        return dq, ddq, sigma, delta, error
+
+    return jax.vmap(at)(ts, qs)
+
+
+def nominal_motion(arm: AbstractArm, desired: Trajectory, ts, q_start, *,
+                   labels=None) -> IdealMotion:
+    """The nominal motion of a redundant arm at the times ``ts`` [s] from each start
+    configuration (``q_start`` (n,) or (B, n)): q' = J^+ x_d' on x = x_d (the motion with
+    s_i = 0 and e_i = 0 of the "reference" form of eq. (6) with the exact inverse J^+), from
+    the solution of x_d(ts[0]) that least-norm Gauss-Newton steps reach from the start.
+    Integrated by RK4 with a weak task-space feedback (NOMINAL_GAIN) that holds e at the
+    integration error; q_d' = J^+ x_d' and q_d'' = d/dt (J^+ x_d') exactly on the path, and
+    Delta = M q_d'' + C q_d' as for :func:`ideal_motion` (r_i = q_d' there). Samples where
+    |e| >= NOMINAL_TOL or the terms are not finite (J loses rank) are not solved; the path
+    stops being meaningful after them. ``labels``: the name of each start (default
+    "nominal from start k"). Works for square arms too (q' = J^{-1} x_d', the IK branch the
+    start lies on), though :func:`ideal_motion` is the way for them.
+    """
+    check_arm(arm, "arm")
+    check_desired(desired, arm)
+    ts = np.asarray(ts, dtype=float)
+    if ts.ndim != 1 or ts.size < 2 or not np.all(np.isfinite(ts)) or np.any(np.diff(ts) <= 0):
+        raise DesignError(f"ts has shape {ts.shape}: expected an increasing 1-D array of at "
+                          "least 2 finite times [s]")
+    starts = np.asarray(q_start, dtype=float)
+    if starts.ndim == 1:
+        starts = starts[None]
+    if starts.ndim != 2 or starts.shape[1] != arm.n_dof or not np.all(np.isfinite(starts)):
+        raise DesignError(f"q_start has shape {np.shape(q_start)}: expected (n,) or (B, n) "
+                          f"finite joint coordinates with n = {arm.n_dof}")
+    if labels is None:
+        labels = tuple(f"nominal from start {k + 1}" for k in range(len(starts)))
+    labels = tuple(str(v) for v in labels)
+    if len(labels) != len(starts):
+        raise DesignError(f"labels has {len(labels)} names: expected {len(starts)}, one per "
+                          "start")
+    paths = np.stack([np.asarray(_nominal_path(arm, desired, jnp.asarray(ts), jnp.asarray(q)))
+                      for q in starts])  # (B, T, n)
+    terms = [in_chunks(_nominal_terms, (arm, desired), (ts, path), size=CHUNK // 4)
+             for path in paths]
+    dq, ddq, sigma, delta, error = (np.stack([t[k] for t in terms]) for k in range(5))
+    finite = (np.all(np.isfinite(paths), axis=-1) & np.all(np.isfinite(delta), axis=-1)
+              & np.isfinite(sigma) & np.isfinite(error))
+    solved = finite & (error < NOMINAL_TOL)
+    # once off x_d (or through a rank loss) the path does not come back to the nominal one
+    solved = np.cumprod(solved, axis=1).astype(bool)
+    lower, upper = (np.asarray(v, dtype=float) for v in arm.joint_box())
+    outside = np.sum(solved & np.any((paths < lower - 1e-9) | (paths > upper + 1e-9), axis=-1),
+                     axis=1)
+
+    def masked(a):
+        a = np.array(a, dtype=float)
+        a[~solved] = np.nan
+        return a
+
+    return IdealMotion(
+        ts=ts, branches=labels, reachable=np.ones(ts.size, dtype=bool), solved=solved,
+        q=masked(paths), dq=masked(dq), ddq=masked(ddq), sigma_min=masked(sigma),
+        delta=masked(delta),
+        ik_method=(f"nominal motion q' = J^+ (x_d' - {NOMINAL_GAIN:g} e) (RK4, "
+                   f"{NOMINAL_SUBSTEPS} steps per sample) from the least-norm Gauss-Newton "
+                   "solution of x_d(t0) nearest each start"),
+        nominal=True, task_error=masked(error), outside_box=outside)
+
+
 def trajectory_conditioning(arm: AbstractArm, desired: Trajectory, t0: float, t1: float, *,
-                            n_times: int = 2001) -> TrajectoryConditioning:
+                            n_times: int = 2001, q_start=None,
+                            start_labels=None) -> TrajectoryConditioning:
     """min over ``n_times`` evenly spaced t in [t0, t1] of sigma_min(J(q_d(t))), per IK
     branch, with the time and q_d where attained; unreachable samples are reported, not
     folded in. This is how far from singular the exact J^{-1} of eqs. (5), (6), (9) is when
-    tracking is perfect. Redundant arms raise :class:`RobotError` (the IK is not unique:
-    use :func:`conditioning_from_result` on a run)."""
-    motion = _sampled_motion(arm, desired, t0, t1, n_times, "trajectory_conditioning")
+    tracking is perfect. A redundant arm has no branches: with ``q_start`` ((n,) or (B, n)
+    start configurations) the minimum is taken on the :func:`nominal_motion` from each, one
+    "branch" per start (named by ``start_labels``); without, it raises :class:`RobotError`
+    (the IK is not unique: use :func:`conditioning_from_result` on a run)."""
+    motion = _sampled_motion(arm, desired, t0, t1, n_times, "trajectory_conditioning",
+                             q_start, start_labels)
+    return conditioning_of_motion(motion)
+
+
+def conditioning_of_motion(motion: IdealMotion) -> TrajectoryConditioning:
+    """:func:`trajectory_conditioning` of a motion already computed (:func:`ideal_motion`,
+    :func:`nominal_motion`), on its samples."""
     branches = tuple(
         _branch_extremum(motion, b, motion.sigma_min[b], np.nanargmin)
         for b in range(len(motion.branches))
     )
-    return TrajectoryConditioning(branches, float(t0), float(t1), n_times, motion.ik_method,
-                                  *_unreachable_runs(motion))
+    return TrajectoryConditioning(branches, float(motion.ts[0]), float(motion.ts[-1]),
+                                  len(motion.ts), motion.ik_method, *_unreachable_runs(motion))
 
 
 def delta_ideal_motion(arm: AbstractArm, desired: Trajectory, t0: float, t1: float, *,
-                       n_times: int = 2001) -> IdealMotionDelta:
+                       n_times: int = 2001, q_start=None,
+                       start_labels=None) -> IdealMotionDelta:
     """ESTIMATE of delta (eq. (10)) on the perfectly tracking motion, per IK branch: the max
     over ``n_times`` evenly spaced t in [t0, t1] of ||M(q_d) q_d'' + C(q_d, q_d') q_d'|| [N m]
     with the time. Independent of lambda; a lower estimate of the smallest admissible delta
-    (the theorem needs a bound for all t and all motions, not sampled values). Redundant arms
-    raise :class:`RobotError`."""
-    motion = _sampled_motion(arm, desired, t0, t1, n_times, "delta_ideal_motion")
+    (the theorem needs a bound for all t and all motions, not sampled values). A redundant
+    arm: on the :func:`nominal_motion` from each of ``q_start`` (as in
+    :func:`trajectory_conditioning`); without ``q_start`` it raises :class:`RobotError`."""
+    motion = _sampled_motion(arm, desired, t0, t1, n_times, "delta_ideal_motion",
+                             q_start, start_labels)
+    return delta_of_motion(motion)
+
+
+def delta_of_motion(motion: IdealMotion) -> IdealMotionDelta:
+    """:func:`delta_ideal_motion` of a motion already computed, on its samples."""
     norms = np.linalg.norm(motion.delta, axis=-1)
     branches = tuple(
         _branch_extremum(motion, b, norms[b], np.nanargmax) for b in range(len(motion.branches))
     )
-    return IdealMotionDelta(branches, float(t0), float(t1), n_times, motion.ik_method,
-                            *_unreachable_runs(motion))
+    out = IdealMotionDelta(branches, float(motion.ts[0]), float(motion.ts[-1]),
+                           len(motion.ts), motion.ik_method, *_unreachable_runs(motion))
+    if motion.nominal:
+        out = dataclasses.replace(out, label="delta estimate: max_t ||Delta|| on the nominal "
+                                  "motion q' = J^+ x_d' on x_i = x_d (sampled; redundant arm)")
+    return out
 
 
-def _sampled_motion(arm, desired, t0, t1, n_times, caller):
+def sampled_motion(arm: AbstractArm, desired: Trajectory, t0: float, t1: float, *,
+                   n_times: int = 2001, q_start=None, start_labels=None) -> IdealMotion:
+    """The motion the two functions above sample, at ``n_times`` evenly spaced t in [t0, t1]:
+    :func:`ideal_motion` for a square arm, :func:`nominal_motion` from ``q_start`` for a
+    redundant one (``q_start`` required then, and not accepted for a square arm)."""
+    return _sampled_motion(arm, desired, t0, t1, n_times, "sampled_motion", q_start,
+                           start_labels)
+
+
+def _sampled_motion(arm, desired, t0, t1, n_times, caller, q_start=None, start_labels=None):
     check_arm(arm, "arm")
-    check_square(arm, caller)
+    redundant = arm.n_dof > arm.task_dim
+    if not redundant and q_start is not None:
+        raise DesignError(f"q_start = {q_start!r}: only for a redundant arm; {arm.describe()} "
+                          "has a square Jacobian and exact inverse-kinematics branches")
+    if q_start is None:
+        check_square(arm, caller)
     for name, value in (("t0", t0), ("t1", t1)):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
                                                              np.integer)) \
@@ -315,7 +514,10 @@ def _sampled_motion(arm, desired, t0, t1, n_times, caller):
     if not t1 > t0:
         raise DesignError(f"t1 = {t1!r} is not after t0 = {t0!r}: expected t1 > t0")
     n_times = check_int(n_times, "n_times", minimum=2)
-    return ideal_motion(arm, desired, np.linspace(float(t0), float(t1), n_times))
+    ts = np.linspace(float(t0), float(t1), n_times)
+    if redundant:
+        return nominal_motion(arm, desired, ts, q_start, labels=start_labels)
+    return ideal_motion(arm, desired, ts)
 
 
 def _branch_extremum(motion: IdealMotion, b: int, values, arg) -> BranchExtremum:

@@ -23,11 +23,15 @@ from collections.abc import Callable
 import numpy as np
 
 from armsync.design.gain_problem import OBJECTIVES
-from armsync.design.joint_bounds import robot_bounds
+from armsync.design.joint_bounds import bounds_key, robot_bounds
 from armsync.design.run_bounds import delta_from_result
 from armsync.design.synthesis_run import synthesize_design, unbounded_delta
 from armsync.design.theorem import ModelBounds, longest_rest
-from armsync.design.trajectory_bounds import delta_ideal_motion, trajectory_conditioning
+from armsync.design.trajectory_bounds import (
+    conditioning_of_motion,
+    delta_of_motion,
+    sampled_motion,
+)
 from armsync.design.workflow_types import (
     CheckEntry,
     DeltaEstimates,
@@ -89,15 +93,25 @@ def design_workflow(
     omega1 = inputs.schedule.omega1(t0, t1)
     omega2 = inputs.schedule.omega2(t0, t1)
 
+    # A redundant arm's bounds along x_d start from its agents' q0: from the inputs, else
+    # from the first state of the run that delta needs anyway (simulated first, then).
+    run, run_s, q0 = None, 0.0, inputs.q0
+    redundant = any(arm.n_dof > arm.task_dim for arm in inputs.arms)
+    if redundant and q0 is None and simulate is not None:
+        tic = time.perf_counter()
+        run = _run_for_delta(inputs, simulate, log)
+        run_s = time.perf_counter() - tic
+        q0 = np.asarray(run[0].q)[0]
+
     tic = time.perf_counter()
-    robots, network = network_robot_bounds(inputs)
+    robots, network = network_robot_bounds(inputs, q0=q0)
     bounds_s = time.perf_counter() - tic
     log(f"[{inputs.name}] bounds: Mbar {network.Mbar:.4g}, Mlow {network.Mlow:.4g}, "
         f"Jbar {network.Jbar:.4g} ({bounds_s:.1f} s)")
 
     tic = time.perf_counter()
-    delta = delta_estimates(inputs, robots, simulate=simulate, log=log)
-    delta_s = time.perf_counter() - tic
+    delta = delta_estimates(inputs, robots, simulate=simulate, log=log, run=run)
+    delta_s = time.perf_counter() - tic + run_s
 
     computed = ModelBounds(Mbar=network.Mbar, Mlow=network.Mlow, Jbar=network.Jbar,
                            delta=delta.used, source="computed",
@@ -144,29 +158,59 @@ def design_workflow(
 
 
 # --- bounds and delta --------------------------------------------------------------------
-def network_robot_bounds(inputs: DesignInputs
+def network_robot_bounds(inputs: DesignInputs, *, q0=None
                          ) -> tuple[list[RobotBoundsEntry], NetworkBoundsEntry]:
-    """Bounds of each distinct robot, and the network's Mbar, Mlow, Jbar with their agents."""
+    """Bounds of each distinct robot, and the network's Mbar, Mlow, Jbar with their agents.
+
+    Robots whose joint-space bounds are one computation (:func:`bounds_key`: the same model
+    and parameters up to base placement and gravity) share it. Along x_d: the IK branches of
+    a square arm; for a redundant arm the nominal motion from each of its agents' ``q0``
+    ((N, n), default ``inputs.q0``), or, without q0, an ``error`` saying why there is none.
+    """
     t0, t1 = inputs.t_span
+    q0 = inputs.q0 if q0 is None else q0
     robots: dict[str, RobotBoundsEntry] = {}
+    shared: dict[tuple, object] = {}
     for name, arm in zip(inputs.robot_names, inputs.arms, strict=True):
         if name in robots:
             continue
-        rb = robot_bounds(arm)
+        key = bounds_key(arm)
+        if key not in shared:
+            shared[key] = robot_bounds(arm)
+        rb = shared[key]
         agents = tuple(inputs.agents_of(name))
+        redundant = arm.n_dof > arm.task_dim
         try:
-            cond = trajectory_conditioning(arm, inputs.desired, t0, t1)
-            ideal = delta_ideal_motion(arm, inputs.desired, t0, t1)
-        except ArmsyncError as exc:  # e.g. a redundant arm: no unique inverse kinematics
+            if redundant and q0 is None:
+                raise DesignError(
+                    f"{arm.describe()} is redundant (n_dof {arm.n_dof} > task_dim "
+                    f"{arm.task_dim}): x_d has a {arm.n_dof - arm.task_dim}-dimensional family "
+                    "of inverse kinematics solutions at each t, so there are no IK branches; "
+                    "the bounds along x_d are taken on the nominal motion q' = J^+ x_d' from "
+                    "the agents' q0, which this design was not given")
+            starts = None if not redundant else np.asarray(q0, dtype=float)[
+                [a - 1 for a in agents]]
+            labels = None if not redundant else [f"nominal from agent {a}'s q0"
+                                                 for a in agents]
+            motion = sampled_motion(arm, inputs.desired, t0, t1, q_start=starts,
+                                    start_labels=labels)
+            cond, ideal = conditioning_of_motion(motion), delta_of_motion(motion)
+        except ArmsyncError as exc:  # e.g. a redundant arm without q0
             robots[name] = RobotBoundsEntry(robot=name, agents=agents, bounds=rb,
                                             error=str(exc))
             continue
-        robots[name] = RobotBoundsEntry(
-            robot=name, agents=agents, bounds=rb, conditioning=cond,
-            conditioning_value=_best_branch_value(cond.branches, max), delta_ideal=ideal,
+        if redundant:
+            # each agent follows its own nominal motion: the worst of them
+            cond_value = _best_branch_value(cond.branches, min)
+            ideal_value = _best_branch_value(ideal.branches, max)
+        else:
             # The arm may follow either branch: the smaller of the branch maxima is what any
             # exactly tracking motion must at least see.
-            delta_ideal_value=_best_branch_value(ideal.branches, min))
+            cond_value = _best_branch_value(cond.branches, max)
+            ideal_value = _best_branch_value(ideal.branches, min)
+        robots[name] = RobotBoundsEntry(
+            robot=name, agents=agents, bounds=rb, conditioning=cond,
+            conditioning_value=cond_value, delta_ideal=ideal, delta_ideal_value=ideal_value)
 
     def pick(attr, better):
         best_name = None
@@ -190,16 +234,27 @@ def _best_branch_value(branches, pick):
 
 
 def delta_estimates(inputs: DesignInputs, robots: list[RobotBoundsEntry], *,
-                    simulate: Simulate | None, log) -> DeltaEstimates:
-    """delta from the ideal (perfectly tracking) motion of each robot and from a run."""
+                    simulate: Simulate | None, log, run: tuple[Result, str] | None = None
+                    ) -> DeltaEstimates:
+    """delta from the ideal (perfectly tracking) motion of each robot and from a run
+    (``run``: the (result, variant) of :func:`_run_for_delta` if already simulated)."""
     ideal = [e.delta_ideal_value for e in robots if e.error is None]
     ideal = [v for v in ideal if v is not None]
     ideal_motion = max(ideal) if ideal else None
     ideal_label = ("estimate: max ||M q_d'' + C q_d'|| on the exact tracking "
                    "motion (a lower estimate of any valid delta)")
+    nominal = [e.robot for e in robots
+               if e.delta_ideal is not None and e.delta_ideal.label.startswith(
+                   "delta estimate: max_t ||Delta|| on the nominal")]
+    if nominal:
+        ideal_label = ("estimate: max ||M q_d'' + C q_d'|| on the exact tracking motion; "
+                       f"for the redundant robots ({', '.join(nominal)}) on their nominal "
+                       "motion q' = J^+ x_d' from the agents' q0, one of the exact tracking "
+                       "motions (the one the law's reference form leads to), not a lower "
+                       "estimate over all of them")
     sim = {}
     if simulate is not None:
-        result, variant = _run_for_delta(inputs, simulate, log)
+        result, variant = run if run is not None else _run_for_delta(inputs, simulate, log)
         est = delta_from_result(result, inputs.arms, inputs.desired, inputs.lam)
         sampled = None if est.delta is None else est.delta.value
         unbounded = unbounded_delta(result, sampled)
@@ -212,9 +267,12 @@ def delta_estimates(inputs: DesignInputs, robots: list[RobotBoundsEntry], *,
     # configuration, so it says more about the run than about the theorem's delta.
     if ideal_motion is not None:
         used, used_label = ideal_motion, ideal_label
-    else:
+    elif sim:
         used, used_label = sim.get("simulation_value"), (
             "estimate: max ||Delta_i|| sampled on the scenario's simulated run")
+    else:
+        used, used_label = None, ("none: no motion along x_d was sampled (redundant arms "
+                                  "without q0) and no run was simulated")
     return DeltaEstimates(ideal_motion=ideal_motion, ideal_label=ideal_label, used=used,
                           used_label=used_label, **sim)
 

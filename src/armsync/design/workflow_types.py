@@ -70,6 +70,9 @@ class DesignInputs:
     the defaults of the design (the workflow's arguments override eps and rho);
     ``printed_bounds`` (Mbar, Mlow, Jbar, optional delta) and ``printed`` (figure -> value)
     are what a source paper printed, ``figure_meanings`` (figure -> its formula) names them.
+    ``q0`` (N, n): the agents' initial joint coordinates, the start of the nominal motion of
+    a redundant arm along x_d (None: taken from the first state of the scenario's run, when
+    the workflow simulates one; else no bounds along x_d for redundant arms).
     """
 
     name: str
@@ -94,6 +97,7 @@ class DesignInputs:
     printed_bounds: Mapping[str, float] | None = None
     printed: Mapping[str, float] = dataclasses.field(default_factory=dict)
     figure_meanings: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    q0: np.ndarray | None = None
 
     @property
     def n_agents(self) -> int:
@@ -141,17 +145,21 @@ MakeVariant = Callable[[DesignGains], Any]
 class RobotBoundsEntry:
     """One distinct robot: its bounds over the joint space and along x_d.
 
-    ``error`` says why there is no inverse kinematics of x_d (e.g. a redundant arm); then
-    ``conditioning`` and ``delta_ideal`` are None.
+    ``error`` says why there is no inverse kinematics of x_d (e.g. a redundant arm without a
+    start configuration); then ``conditioning`` and ``delta_ideal`` are None. For a square
+    arm the values are over its IK branches (the arm may follow either): the best branch's
+    smallest sigma(J), the smaller of the branch maxima of ||Delta||. For a redundant arm
+    they are on the nominal motion of each of its agents (one "branch" per agent, each
+    agent follows its own): the smallest sigma(J) and the largest ||Delta|| over them.
     """
 
     robot: str
     agents: tuple[int, ...]
     bounds: RobotBounds
     conditioning: TrajectoryConditioning | None = None
-    conditioning_value: float | None = None   # the best branch's smallest sigma(J) on x_d
+    conditioning_value: float | None = None   # smallest sigma(J) on x_d (see above)
     delta_ideal: IdealMotionDelta | None = None
-    delta_ideal_value: float | None = None    # the smaller of the branch maxima
+    delta_ideal_value: float | None = None    # max ||Delta|| on x_d (see above)
     error: str | None = None
 
     def to_dict(self) -> dict:

@@ -18,6 +18,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from armsync.design.synthesis_run import unbounded_delta
 from armsync.design.workflow import OBJECTIVES, PRINTED_DIGIT_UNITS, design_workflow
 from armsync.design.workflow_types import (
@@ -104,7 +106,8 @@ def design_inputs(scenario: Scenario) -> DesignInputs:
         t_span=scenario.t_span, lam=ctl.lam, c=ctl.c, k=ctl.k, pinned=ctl.pinned,
         inverse=ctl.inverse, settle_time=scenario.settle_time, eps=spec.eps, rho=spec.rho,
         xi1=spec.xi1, xi2=spec.xi2, printed_bounds=spec.printed_bounds,
-        printed=spec.printed or {}, figure_meanings=PRINTED_FIGURES)
+        printed=spec.printed or {}, figure_meanings=PRINTED_FIGURES,
+        q0=np.asarray(scenario.q0))
 
 
 # --- output ------------------------------------------------------------------------------
