@@ -295,6 +295,7 @@ def _check_panda_report(report, inputs):
     report.to_dict()
 
 
+@pytest.mark.slow  # 12 s: the workflow's URDF path is also run by the default tests above
 def test_panda_fig4_workflow_runs_with_cheap_bounds(monkeypatch):
     cheap = functools.partial(robot_bounds, samples=1024, refine=False)
     monkeypatch.setattr(workflow_module, "robot_bounds", cheap)
