@@ -23,7 +23,7 @@ from armsync.design.joint_bounds import RobotBounds
 from armsync.design.pinning import PinningDesign
 from armsync.design.run_bounds import ResultDelta
 from armsync.design.theorem import ModelBounds, TheoremCheck, check_theorem
-from armsync.design.trajectory_bounds import IdealMotionDelta, TrajectoryConditioning
+from armsync.design.trajectory_types import IdealMotionDelta, TrajectoryConditioning
 from armsync.desired import Trajectory
 from armsync.graph import Digraph
 from armsync.result import Result
