@@ -13,7 +13,7 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.image import imread
 
-from armsync.cli import _write_run_figures, main
+from armsync.cli import write_run_figures, main
 from armsync.plots_arms import plot_arm_snapshots, plot_paths_3d
 from armsync.result import Result, Status
 from armsync.robots import stack_arms
@@ -210,7 +210,7 @@ def test_run_figures_writes_paths_and_arms(tmp_path, kind, ur5, planar):
     scenario, _, res = ur5 if kind == "ur5" else planar
     out = io.StringIO()
     with redirect_stdout(out):
-        written = _write_run_figures(res, scenario, tmp_path / "out")
+        written = write_run_figures(res, scenario, tmp_path / "out")
     assert written == [tmp_path / "out" / "paths.png", tmp_path / "out" / "arms.png"]
     assert out.getvalue().strip() == f"wrote figures {written[0]}, {written[1]}"
     for path in written:

@@ -186,11 +186,11 @@ def _cmd_run(args) -> int:
     print(format_traffic(None if comm is None else comm["summary"]))
     print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
     if args.figures:
-        _write_run_figures(result, scenario, args.out)
+        write_run_figures(result, scenario, args.out)
     return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
 
 
-def _write_run_figures(result, scenario, out) -> list:
+def write_run_figures(result, scenario, out) -> list:
     """``run --figures``: OUT/paths.png (plot_paths, or plot_paths_3d for a 3-D task) and
     OUT/arms.png (plot_arm_snapshots); prints what was written, and why arms.png was not
     for a robot model that cannot be drawn."""
