@@ -1,6 +1,7 @@
 """U2: many runs of panda-fig4 (six 7-joint Panda arms) from random joint angles near q0.
 
-    python benchmarks/u2_urdf_batch.py --runs 1000 --workers 2
+    python benchmarks/u2_urdf_batch.py --runs 1000 --workers 2   # about 1.5 h here
+    python benchmarks/u2_urdf_batch.py --runs 8 --sample 1 --rtol 1e-8   # 1000 extrapolated
     python benchmarks/u2_urdf_batch.py --quick          # 4 runs of 0.3 s: checks it works
 
 Every joint of every agent starts at its q0 + uniform(-SPREAD, SPREAD) rad (seeded: one sweep
@@ -17,7 +18,10 @@ field ``agents[I].q0[J]=uniform(q0 - SPREAD, q0 + SPREAD)`` per joint), dq0 = 0.
    explicit method of B1/B2, and BDF, the cheapest scipy method at the target in U1).
 2. vmap against the block-diagonal stack on one chunk (metrics-only saving, as sweeps save).
 3. armsync: the sweep in chunks on ``--workers`` processes (each pinned to a core), in the
-   faster mode of 2; wall time, compile reported apart.
+   faster mode of 2; wall time, compile reported apart. Chunks of one run by default: pinned
+   to one core, quiet machine, 2.2 s, rtol 1e-8, per run: vmap B = 1 2.7-3.0 s, vmap B = 4
+   3.7-4.1 s, stack B = 4 4.3-4.5 s (8,239 shared steps against 6,829), stack B = 8 6.9-7.1 s
+   (two interleaved rounds): batching costs more per run than it saves for these arms.
 4. The baseline loop: its per-run time on the sample, scaled to the full horizon where the
    check horizon is shorter, times the runs, over the workers: EXTRAPOLATED, and said so.
 
@@ -118,7 +122,8 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=TARGET_RUNS)
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--chunk-size", type=int, default=16)
+    p.add_argument("--chunk-size", type=int, default=1,
+                   help="runs per batch (1: measured fastest per run, see the docstring)")
     p.add_argument("--mode", choices=("auto", "vmap", "stack"), default="auto")
     p.add_argument("--rtol", type=float, default=None,
                    help="armsync's rtol (default: chosen on the sample, step 1)")
@@ -160,7 +165,9 @@ def main():
 
     # 2. vmap vs stack on one chunk of the full horizon
     chunk = plan.variation.take(np.arange(min(args.chunk_size, args.runs)))
-    modes = ("vmap", "stack") if args.mode == "auto" else (args.mode,)
+    # With one run per chunk the two modes are the same single-run solve.
+    modes = (("vmap", "stack") if chunk.n_runs > 1 else ("vmap",)) if args.mode == "auto" \
+        else (args.mode,)
     per_mode = {}
     print(f"\n## 2. one chunk of {chunk.n_runs} runs in the main process ({args.horizon:g} s, "
           "metrics saving)")
