@@ -34,6 +34,10 @@ LOG_VARIABLES = {"channel_kind", "channel_sender", "channel_receiver", "channel_
                  "channel_bytes", "channel_traffic", "message_channel", "message_sent",
                  "message_arrived"}
 
+# What makes result.nc describe its own experiment (the graph, gains, start, schedule).
+SCENARIO_VARIABLES = {"edge_from", "edge_to", "edge_weight", "pinned", "k", "q0", "dq0",
+                      "law_event_t", "work_start", "work_end"}
+
 BUILTINS = ["paper-continuous", "paper-fig4", "paper-fig5"]
 
 
@@ -115,7 +119,7 @@ def test_run_outputs_agree_with_each_other(csv_run):
     assert m["overall"]["max_error_after_t0"] == pytest.approx(
         error[t >= 1.25].max(), rel=CROSS_FILE_RTOL)
     lines = (out / "result.csv").read_text().splitlines()
-    assert lines[0] == "t,agent,x_1,x_2,xd_1,xd_2,error"
+    assert lines[0] == "t,agent,x_1,x_2,xd_1,xd_2,error,work"
     assert len(lines) == 1 + t.size * 6
 
 
@@ -268,7 +272,7 @@ def test_run_metrics_only_keeps_the_metrics_and_drops_the_trajectory(files, tmp_
         assert b["overall"][key] == pytest.approx(a["overall"][key], rel=CROSS_FILE_RTOL)
     with xr.open_dataset(reduced / "result.nc") as ds:
         assert {"error", "effort", "manipulability", "work"} | PASSAGE_VARIABLES \
-            | LOG_VARIABLES == set(ds.data_vars)
+            | LOG_VARIABLES | SCENARIO_VARIABLES == set(ds.data_vars)
     code, _, err = call("run", files["short"], "--out", tmp_path / "x", "--save", "metrics",
                         "--csv", "--quiet")
     assert code == 2 and "--csv needs the trajectory" in err

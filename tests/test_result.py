@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import xarray as xr
 
-import armsync.result as result_module
 from armsync.io import atomic_write, write_json, write_text_atomic
 from armsync.scenario import load_scenario, run_scenario, scenario_from_dict
 
@@ -89,13 +88,19 @@ def test_netcdf_variables_and_dimensions(result, netcdf):
         # The paper's law streams x_d and s_j: its log has channels and no listed message.
         **{name: ("channel",) for name in CHANNEL_VARIABLES},
         **{name: ("message",) for name in MESSAGE_VARIABLES},
+        # What produced the run (armsync.scenario.run.run_metadata).
+        **{name: ("edge",) for name in ("edge_from", "edge_to", "edge_weight")},
+        "pinned": ("agent",), "k": ("agent",), "q0": ("agent", "joint"),
+        "dq0": ("agent", "joint"), "law_event_t": ("law_event",),
+        "work_start": ("work_interval",), "work_end": ("work_interval",),
     }
     assert set(ds.data_vars) == set(dims)
     for name, d in dims.items():
         assert ds[name].dims == d, name
     assert dict(ds.sizes) == dict(time=n_t, agent=n_agents, joint=n_dof, task=2,
                                   passage=len(result.passages),
-                                  channel=len(result.communication.channels), message=0)
+                                  channel=len(result.communication.channels), message=0,
+                                  edge=7, law_event=0, work_interval=3)
     np.testing.assert_array_equal(ds["agent"].values, np.arange(1, n_agents + 1))
     np.testing.assert_array_equal(ds["joint"].values, [1, 2])
     np.testing.assert_array_equal(ds["task"].values, [1, 2])
@@ -127,7 +132,8 @@ def test_netcdf_attributes_are_json(result, netcdf):
 # --- CSV ----------------------------------------------------------------------------------
 def test_csv_header_and_one_row_per_time_and_agent(result, csv_rows):
     _, rows = csv_rows
-    assert rows[0] == ["t", "agent", "x_1", "x_2", "xd_1", "xd_2", "error"]
+    # The first columns as before work was added, for old readers.
+    assert rows[0] == ["t", "agent", "x_1", "x_2", "xd_1", "xd_2", "error", "work"]
     body = rows[1:]
     assert len(body) == result.t.size * result.n_agents
     agents = [int(r[1]) for r in body]
@@ -138,7 +144,8 @@ def test_csv_values_equal_the_arrays(result, csv_rows):
     _, rows = csv_rows
     data = np.array([[float(v) for v in r] for r in rows[1:]])
     n_t, n_agents = result.t.size, result.n_agents
-    data = data.reshape(n_t, n_agents, 7)
+    data = data.reshape(n_t, n_agents, 8)
+    np.testing.assert_array_equal(data[:, 0, 7].astype(bool), result.work)
     np.testing.assert_allclose(data[:, 0, 0], result.t, rtol=CSV_RTOL)
     np.testing.assert_allclose(data[..., 0], np.repeat(result.t[:, None], n_agents, 1),
                                rtol=CSV_RTOL)
@@ -168,21 +175,17 @@ def test_writes_leave_no_temporary_files_and_usual_permissions(result, tmp_path)
 
 
 def test_failing_csv_writer_leaves_the_existing_file(result, tmp_path, monkeypatch):
+    import pandas as pd
+
     path = result.save_csv(tmp_path / "result.csv")
     before = path.read_bytes()
-    real_writer = csv.writer
 
-    class Breaks:
-        def __init__(self, fh):
-            self.inner, self.rows = real_writer(fh), 0
+    def breaks(self, target, *args, **kwargs):
+        with open(target, "w") as fh:
+            fh.write("t,agent\n0.0,1\n")
+        raise OSError("disk full")
 
-        def writerow(self, row):
-            self.rows += 1
-            if self.rows > 20:
-                raise OSError("disk full")
-            self.inner.writerow(row)
-
-    monkeypatch.setattr(result_module.csv, "writer", Breaks)
+    monkeypatch.setattr(pd.DataFrame, "to_csv", breaks)
     with pytest.raises(OSError, match="disk full"):
         result.save_csv(path)
     assert path.read_bytes() == before

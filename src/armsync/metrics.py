@@ -7,6 +7,8 @@ claim ||x_i - x_d|| <= 0.03 "for t >= T0" is what ``max_error_after_t0`` measure
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from armsync.result import Result
@@ -70,6 +72,24 @@ def run_summary(t, error, manipulability, effort_end, settle_time: float,
     )
 
 
+def transmission_fraction(result: Result) -> float | None:
+    """The fraction of the simulated time [t0, t_end] in work time (t_end: where integration
+    stopped, ``result.t[-1]``), exact: the schedule's work intervals
+    (``metadata["work_intervals"]``, :func:`armsync.scenario.run.run_metadata`) cut at
+    t_end, not the saved work flags. Without those intervals it is known only for a run that
+    reached t1 (the horizon's ``work_fraction``); None otherwise, and for a run that stopped
+    at t0."""
+    t0, t1 = result.t_span
+    t_end = float(result.t[-1])
+    if not t_end > t0:
+        return None
+    intervals = result.metadata.get("work_intervals")
+    if intervals is None:
+        return float(result.work_fraction) if t_end >= t1 else None
+    iv = np.clip(np.asarray(intervals, dtype=float).reshape(-1, 2), t0, t_end)
+    return math.fsum(np.maximum(iv[:, 1] - iv[:, 0], 0.0).tolist()) / (t_end - t0)
+
+
 def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict:
     """Per-agent and overall metrics as a plain dict (Python numbers; a diverged run may
     leave NaN or inf in it: :func:`armsync.io.write_json` writes those as null).
@@ -79,10 +99,14 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         settle_time: T0 [s]; errors "after T0" use saved instants t >= T0. Defaults to half
             the horizon.
     Returns:
-        ``{"status", "status_message", "settle_time", "transmission_fraction", "overall",
-        "agents": [{...} per agent, numbered from 1], "singular_passages": [...]}``, plus
-        ``"communication": {"summary", "channels"}`` when the law logs what crossed the
-        network (``transmission_fraction`` stays the schedule's work fraction). Values
+        ``{"status", "status_message", "settle_time", "transmission_fraction",
+        "transmission_fraction_horizon", "overall", "agents": [{...} per agent, numbered
+        from 1], "singular_passages": [...]}``, plus ``"communication": {"summary",
+        "channels"}`` when the law logs what crossed the network. ``transmission_fraction``
+        is the schedule's work fraction of the time simulated, [t0, t_end]
+        (:func:`transmission_fraction`; ``t_end`` is in the dict), and
+        ``transmission_fraction_horizon`` that of the horizon [t0, t1] (what
+        ``transmission_fraction`` was before; equal for a run that reached t1). Values
         that need instants after T0 are None when the run stopped before T0.
         ``singular_passages`` lists the passages through det J_i = 0 where nothing watched
         them (:attr:`armsync.result.Result.passages`); ``passages`` per agent counts all.
@@ -145,7 +169,9 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         status_agent=result.status.agent,
         settle_time=float(settle_time),
         horizon=[float(t0), float(t1)],
-        transmission_fraction=float(result.work_fraction),
+        t_end=float(result.t[-1]),
+        transmission_fraction=transmission_fraction(result),
+        transmission_fraction_horizon=float(result.work_fraction),
         overall=overall,
         agents=per_agent,
         singular_passages=[dict(p) for p in result.passages],

@@ -1,4 +1,5 @@
-"""Write the outputs of one run into a folder: result.nc, metrics.json, result.csv."""
+"""Write the outputs of one run into a folder: result.nc, metrics.json and, on request,
+result.csv (long), result-wide.csv (wide) and result.mat."""
 
 from __future__ import annotations
 
@@ -76,8 +77,17 @@ def format_traffic(summary: dict | None) -> str:
 
 
 def write_run(result: Result, out_dir, *, settle_time: float, csv: bool = False,
-              stem: str = "result") -> dict:
-    """Save a run and its metrics; returns the metrics dict (with timings and paths)."""
+              wide_csv: bool = False, mat: bool = False, stem: str = "result") -> dict:
+    """Save a run and its metrics into ``out_dir``; returns the metrics dict (with timings,
+    solver, stats and ``files``: the path of every data file written, by kind: netcdf, csv,
+    wide_csv, mat; metrics.json is where the dict itself goes).
+
+    Always ``{stem}.nc`` (:meth:`Result.save_netcdf`) and ``metrics.json``
+    (``{stem}-metrics.json`` for another stem); ``csv``: the long table ``{stem}.csv``,
+    ``wide_csv``: the wide table ``{stem}-wide.csv`` (:meth:`Result.save_csv`); ``mat``:
+    ``{stem}.mat`` (:meth:`Result.save_mat`). The tables need the trajectory: a
+    metrics-only run raises SimulationError for them.
+    """
     out = Path(out_dir)
     metrics = compute_metrics(result, settle_time=settle_time)
     metrics["timings"] = dict(result.timings)
@@ -88,7 +98,11 @@ def write_run(result: Result, out_dir, *, settle_time: float, csv: bool = False,
     files = {"netcdf": str(result.save_netcdf(out / f"{stem}.nc"))}
     if csv:
         files["csv"] = str(result.save_csv(out / f"{stem}.csv"))
-    metrics["files"] = files
+    if wide_csv:
+        files["wide_csv"] = str(result.save_csv(out / f"{stem}-wide.csv", wide=True))
+    if mat:
+        files["mat"] = str(result.save_mat(out / f"{stem}.mat"))
     name = "metrics.json" if stem == "result" else f"{stem}-metrics.json"
+    metrics["files"] = files
     write_json(out / name, metrics)
     return metrics
