@@ -117,3 +117,40 @@ def test_plots_module_does_not_import_jax():
     names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     assert not {name for name in names if name.split(".")[0] in ("jax", "jaxlib")}
+
+
+@pytest.mark.parametrize("draw", [
+    lambda r: plots.plot_paths(r), lambda r: plots.plot_errors(r, log=True),
+    lambda r: plots.plot_error_panels(r, bound=0.05),
+    lambda r: plots.plot_comparison([r, make_result()], labels=["a", "b"], bound=0.05,
+                                    settle_time=1.0),
+])
+def test_without_a_path_the_figure_is_returned(draw):
+    from matplotlib.figure import Figure
+
+    fig = draw(make_result(stop=("singular", 1.2)))
+    assert isinstance(fig, Figure)
+    title = fig.get_suptitle()
+    assert "\n" not in title
+    labels = [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+    assert labels and not [t for t in labels if "robot" in t]
+    for ax in fig.axes:
+        assert ax.get_legend() is None  # the legend is the figure's, beside the axes
+
+
+def test_stopped_title_is_one_line_and_axis_ends_at_the_stop():
+    res = make_result(stop=("singular", 1.2))
+    fig = plots.plot_errors(res, title="run")
+    assert fig.get_suptitle() == f"run — stopped: singular, agent 2, t = {res.t[-1]:.4g} s"
+    assert fig.axes[0].get_xlim() == (0.0, res.t[-1])
+    assert [line.get_label() for line in fig.axes[0].get_lines()][:3] == \
+        ["agent 1", "agent 2", "agent 3"]
+
+
+def test_svg_and_pdf_and_a_bad_suffix(tmp_path):
+    res = make_result()
+    assert plots.plot_errors(res, tmp_path / "e.svg").read_bytes()[:5] == b"<?xml"
+    assert plots.plot_errors(res, tmp_path / "e.pdf").read_bytes()[:4] == b"%PDF"
+    with pytest.raises(ValueError, match=r"\.jpg"):
+        plots.plot_errors(res, tmp_path / "e.jpg")
+    assert not (tmp_path / "e.jpg").exists()

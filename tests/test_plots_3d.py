@@ -15,6 +15,7 @@ from matplotlib.image import imread
 
 from armsync.cli import write_run_figures, main
 from armsync.plots_arms import plot_arm_snapshots, plot_paths_3d
+from armsync.plots_run import applicable, draw
 from armsync.result import Result, Status
 from armsync.robots import stack_arms
 from armsync.scenario import load_scenario
@@ -107,7 +108,7 @@ def lines_by_label(ax):
 def assert_png(path):
     assert path.exists() and path.stat().st_size > 20_000, path
     img = imread(path)
-    assert img.ndim == 3 and img.shape[1] > 800 and img.shape[0] > 400
+    assert img.ndim == 3 and img.shape[1] > 800 and img.shape[0] > 300  # the schedule: 390
     assert not list(path.parent.glob(".*.tmp"))
 
 
@@ -141,7 +142,8 @@ def test_paths_3d_of_a_stopped_run_ends_where_it_stopped(ur5):
     res = stopped(ur5[-1], 1.2)
     fig = plot_paths_3d(res, labels=["left", "right"])
     assert fig.axes[1].get_xlim()[1] == pytest.approx(res.t[-1]) and res.t[-1] < T1
-    assert "stopped at t" in fig.get_suptitle()
+    title = fig.get_suptitle()
+    assert "\n" not in title and title.endswith(f"stopped: singular, agent 2, t = {res.t[-1]:.4g} s")
     assert {"left", "right"} <= set(lines_by_label(fig.axes[0]))
 
 
@@ -188,7 +190,7 @@ def test_snapshots_snap_to_saved_times_and_accept_stacked_arms(ur5):
     assert "(work time)" in titles[0]
     with pytest.raises(ValueError, match="outside the saved instants"):
         plot_arm_snapshots(res, arms, times=[2.5])
-    with pytest.raises(ValueError, match="2 robot models"):
+    with pytest.raises(ValueError, match="2 arm models"):
         plot_arm_snapshots(res, arms[:1])
 
 
@@ -211,12 +213,20 @@ def test_run_figures_writes_paths_and_arms(tmp_path, kind, ur5, planar):
     out = io.StringIO()
     with redirect_stdout(out):
         written = write_run_figures(res, scenario, tmp_path / "out")
-    assert written == [tmp_path / "out" / "paths.png", tmp_path / "out" / "arms.png"]
-    assert out.getvalue().strip() == f"wrote figures {written[0]}, {written[1]}"
+    figures = tmp_path / "out" / "figures"
+    # every figure of `armsync plot` that applies (no edges in the metadata: no graph; no
+    # log: no traffic), then the stick figures
+    expected = [figures / f"{name}.png" for name in applicable(res)]
+    assert {"errors", "paths", "schedule"} <= set(applicable(res)) and "graph" not in applicable(res)
+    assert written == expected + [tmp_path / "out" / "arms.png"]
+    assert out.getvalue().strip() == f"wrote figures {', '.join(str(p) for p in written)}"
     for path in written:
         assert_png(path)
-    height, width = imread(written[0]).shape[:2]  # 3-D paths with the time panels: wide
-    assert (width > 1.8 * height) == (kind == "ur5")
+    height, width = imread(figures / "paths.png").shape[:2]
+    assert width > 1.8 * height  # coordinates over time beside the path (3-D or planar)
+    # a 3-D task goes to plot_paths_3d; the planar arms get coordinates and small multiples
+    names = {ax.name for ax in draw(res, "paths").axes}
+    assert ("3d" in names) == (kind == "ur5")
 
 
 def test_run_figures_needs_the_trajectory(tmp_path):

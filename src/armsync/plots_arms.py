@@ -3,7 +3,7 @@
 
 As in :mod:`armsync.plots`, every function draws on its own Figure with the Agg canvas: it
 returns the Figure when ``path`` is None, else writes the file atomically (the format
-follows the suffix: PNG, or PDF for ``.pdf``) and returns its path. Agent i keeps colour
+follows the suffix: PNG, PDF or SVG) and returns its path. Agent i keeps colour
 ``C{i-1}`` (matplotlib's cycle) in every figure here.
 """
 
@@ -19,12 +19,13 @@ from matplotlib.ticker import MaxNLocator
 
 from armsync.errors import SimulationError
 from armsync.plots import (
+    agent_color,
     agent_labels,
     blank_figure,
-    figure_title,
     mark_stop,
     save_figure,
-    shade_work,
+    set_title,
+    shade_intermittent,
 )
 from armsync.result import Result
 from armsync.robots import AbstractArm, PlanarArm, unstack_arm
@@ -36,11 +37,6 @@ DESIRED = dict(color="k", ls="--", lw=2.5)
 # largest range (a flat path still gets a visible box).
 MARGIN, MIN_SPAN = 0.04, 0.08
 TICKS = 6  # tick intervals on the longest side of a 3-D box
-
-
-def agent_color(i: int) -> str:
-    """Colour of agent i (0-based), the same in every figure of a run."""
-    return f"C{i}"
 
 
 def plot_paths_3d(result: Result, path=None, *, title=None, labels=None):
@@ -72,13 +68,12 @@ def plot_paths_3d(result: Result, path=None, *, title=None, labels=None):
             ax.plot(*x[-1, i, :, None], "s", color=c, mec="k", ms=6)
     if not result.status.ok:
         ax.plot(*x[-1].T, "x", color="red", ms=9, mew=2, ls="")
-    _equal_box(ax, np.concatenate([x.reshape(-1, COORDINATES), xd]))
+    equal_box(ax, np.concatenate([x.reshape(-1, COORDINATES), xd]))
     ax.set(xlabel=r"$x_1$ [m]", ylabel=r"$x_2$ [m]", zlabel=r"$x_3$ [m]")
     ax.set_title("end-effector paths", fontsize="medium")
 
     for k, panel in enumerate(panels):
-        if not np.all(result.work):  # all work time: nothing to tell apart
-            shade_work(panel, t, result.work)
+        shade_intermittent(panel, result)  # a continuous law has no rest to tell apart
         for i in range(len(names)):
             panel.plot(t, x[:, i, k], color=agent_color(i), lw=1.0)
         panel.plot(t, xd[:, k], **{**DESIRED, "lw": 2.0}, zorder=3)
@@ -103,7 +98,7 @@ def plot_paths_3d(result: Result, path=None, *, title=None, labels=None):
     handles += [h for h in panels[0].get_legend_handles_labels()[0]
                 if h.get_label() == "work time" or h.get_label().startswith("stopped (")]
     fig.legend(handles=handles, loc="outside right center", fontsize="small")
-    fig.suptitle(figure_title(result, title, "End-effector paths"))
+    set_title(fig, result, title, "End-effector paths")
     return fig if path is None else save_figure(fig, path)
 
 
@@ -119,7 +114,7 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
     spread evenly over the saved times, the first and the last included)."""
     _need_trajectory(result, "plot_arm_snapshots")
     n_agents, n_dof = result.n_agents, result.q.shape[-1]
-    agents = _agent_arms(arms, n_agents)
+    agents = agent_arms(arms, n_agents)
     for i, arm in enumerate(agents):
         if arm.n_dof != n_dof:
             raise ValueError(f"arms: agent {i + 1} has {arm.n_dof} joints, the run {n_dof}")
@@ -127,7 +122,7 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
     planar = result.x.shape[-1] == 2 or all(isinstance(a, PlanarArm) for a in agents)
     dim = 2 if planar else COORDINATES
     # sticks[j][i]: (points, dim) of agent i at instant j
-    per_agent = [_sticks(arm, result.q[index, i], i)[..., :dim] for i, arm in enumerate(agents)]
+    per_agent = [stick_points(arm, result.q[index, i], i)[..., :dim] for i, arm in enumerate(agents)]
     sticks = [[p[k] for p in per_agent] for k in range(len(index))]
     xd = result.xd[:, :dim]
     names = agent_labels(result, labels, prefix="agent")
@@ -150,10 +145,10 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
         phase = "work time" if result.work[j] else "rest time"
         ax.set_title(f"t = {result.t[j]:.6g} s ({phase})", fontsize="medium")
         if dim == 3:
-            _equal_box(ax, everything)
+            equal_box(ax, everything)
             ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
         else:
-            lo, hi = _limits(everything)
+            lo, hi = axis_limits(everything)
             ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal",
                    xlabel="x [m]", ylabel="y [m]")
             ax.grid(True, alpha=0.3)
@@ -165,7 +160,7 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
                 Line2D([], [], ls="", marker="*", color="k", ms=13, label=r"$x_d(t)$"),
                 Line2D([], [], color="k", ls="--", lw=1.0, alpha=0.45, label=r"path of $x_d$")]
     fig.legend(handles=handles, loc="outside right center", fontsize="small")
-    fig.suptitle(figure_title(result, title, "Arm configurations"))
+    set_title(fig, result, title, "Arm configurations")
     return fig if path is None else save_figure(fig, path)
 
 
@@ -176,7 +171,7 @@ def _need_trajectory(result: Result, what: str) -> None:
                               "(save = \"metrics\"); rerun with save = \"trajectory\"")
 
 
-def _agent_arms(arms, n: int) -> list:
+def agent_arms(arms, n: int) -> list:
     """One arm per agent from stacked arms or a sequence of arms."""
     if isinstance(arms, AbstractArm):
         leaves = jax.tree_util.tree_leaves(arms)
@@ -188,14 +183,14 @@ def _agent_arms(arms, n: int) -> list:
     if isinstance(arms, Sequence) and not isinstance(arms, str):
         arms = list(arms)
         if len(arms) != n or not all(isinstance(a, AbstractArm) for a in arms):
-            raise ValueError(f"arms: expected {n} robot models (one per agent), got "
+            raise ValueError(f"arms: expected {n} arm models (one per agent), got "
                              f"{len(arms)} item(s) of {sorted({type(a).__name__ for a in arms})}")
         return arms
     raise ValueError(f"arms: expected stacked arms or a sequence of {n} arms, got a "
                      f"{type(arms).__name__}")
 
 
-def _sticks(arm, q, i: int) -> np.ndarray:
+def stick_points(arm, q, i: int) -> np.ndarray:
     """(K, points, 2 or 3): agent i's stick figure (base, joint origins, tool point) [m] at
     each of the K rows of ``q``."""
     q = np.asarray(q, dtype=float)
@@ -232,7 +227,7 @@ def _snapshot_index(t: np.ndarray, times) -> list[int]:
     return [int(np.argmin(np.abs(t - s))) for s in times]
 
 
-def _limits(points: np.ndarray):
+def axis_limits(points: np.ndarray):
     """(lo, hi) per coordinate over the finite points, with MARGIN and MIN_SPAN."""
     points = points[np.isfinite(points).all(axis=1)]
     if not points.size:
@@ -243,9 +238,9 @@ def _limits(points: np.ndarray):
     return mid - (0.5 + MARGIN) * span, mid + (0.5 + MARGIN) * span
 
 
-def _equal_box(ax, points: np.ndarray) -> None:
+def equal_box(ax, points: np.ndarray) -> None:
     """Limits of a 3-D axes around ``points``, the box proportional to them (equal aspect)."""
-    lo, hi = _limits(points)
+    lo, hi = axis_limits(points)
     span = hi - lo
     ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]))
     ax.set_box_aspect(tuple(span))

@@ -1,50 +1,40 @@
-"""Command line: parse -> build -> call -> print/save.
-
-    armsync run SCENARIO --out DIR [--csv] [--inverse exact|damped] [--figures]
-    armsync compare SCENARIO [SCENARIO ...] [--out DIR] [--settle-time T] [--inverse ...]
-    armsync exosystem --omega W [--omega W ...] EXPR [EXPR ...] [--t0 T]
-    armsync show SCENARIO
-    armsync reproduce paper --out DIR
-    armsync list
-
-SCENARIO is a TOML file or a built-in name. Exit codes: 0 success; 1 a run ended early
-(singular, diverged, step budget; results are still written); 2 bad input.
-"""
+"""The commands that simulate: run, batch, compare, design, reproduce, exosystem."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import sys
+from pathlib import Path
 
-from armsync.config import ensure_configured
+from armsync.cli.common import EXIT_OK, EXIT_RUN_STOPPED, add_command
 from armsync.errors import ArmsyncError
 
-EXIT_OK, EXIT_RUN_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
+VARY_HELP = ("what to vary: a list (1,2,3), linspace(A,B,N), range(A,B,STEP), uniform(A,B), "
+             "normal(M,S), loguniform(A,B), perturb(S); fields control.k, control.k[I], "
+             "control.lambda, control.c, desired.params.NAME, agents.q0, agents[I].q0[J], "
+             "schedule.seed, control.leader.NAME and control.neighbours.NAME (law = "
+             "'networked': threshold, relative, period, min_interval, loss, delay, delay_max, "
+             "quantum)")
 
 
-def main(argv=None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    ensure_configured()  # the persistent compilation cache (armsync.config)
-    try:
-        return args.func(args)
-    except ArmsyncError as exc:
-        print(f"armsync: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-
-def _parser():
-    p = argparse.ArgumentParser(
-        prog="armsync",
-        description="Task-space tracking synchronization of networks of robot manipulators.",
-    )
-    sub = p.add_subparsers(required=True, metavar="COMMAND")
-
-    run = sub.add_parser("run", help="simulate a scenario and save result.nc, metrics.json")
+def add_commands(sub) -> None:
+    """The subparsers of this module's commands."""
+    run = add_command(
+        sub, "run", help="simulate a scenario and save result.nc and metrics.json",
+        func=_cmd_run, examples="""
+armsync run paper-fig4 --out out/fig4 --csv        # stops singular at 1.167 s: exit 1
+armsync run paper-fig5 --out out/fig5 --inverse damped
+armsync run my.toml --out out/mine --wide-csv --mat --figures
+armsync run paper-continuous --out out/big --save metrics""")
     run.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
     run.add_argument("--out", required=True, help="output folder")
-    run.add_argument("--csv", action="store_true", help="also write result.csv (long format)")
+    run.add_argument("--csv", action="store_true", help="also write result.csv (long format: "
+                     "one row per instant and agent)")
+    run.add_argument("--wide-csv", action="store_true",
+                     help="also write result-wide.csv (one row per instant: x, q, dq, u, "
+                          "coupling of every agent and the work flag)")
+    run.add_argument("--mat", action="store_true", help="also write result.mat (MATLAB)")
     run.add_argument("--save", choices=("trajectory", "metrics"),
                      help="override output.save: metrics keeps only the per-agent error, "
                           "|det J| and effort (for large networks)")
@@ -54,24 +44,23 @@ def _parser():
                      help="show a progress bar (default: only for long runs)")
     run.add_argument("--quiet", action="store_true", help="never show a progress bar")
     run.add_argument("--figures", action="store_true",
-                     help="also write paths.png (task-space paths; in 3-D for a 3-D task) and "
+                     help="also write the figures of `armsync plot` into OUT/figures and "
                           "arms.png (the arms at 4 instants)")
-    run.set_defaults(func=_cmd_run)
 
-    show = sub.add_parser("show", help="print the parsed scenario, graph and schedule facts")
-    show.add_argument("scenario")
-    show.add_argument("--json", action="store_true", help="print JSON instead of text")
-    show.set_defaults(func=_cmd_show)
-
-    rep = sub.add_parser("reproduce", help="reproduce a paper from the built-in scenarios")
+    rep = add_command(sub, "reproduce", help="reproduce a paper from the built-in scenarios",
+                      func=_cmd_reproduce, exits=False, examples="""
+armsync reproduce paper --out out/paper
+armsync report out/paper --out out/paper/report.html""")
     rep.add_argument("paper", choices=("paper",), help="the seed paper (Section 5)")
     rep.add_argument("--out", required=True, help="output folder")
     rep.add_argument("--progress", action="store_true", help="show progress bars")
     rep.add_argument("--quiet", action="store_true", help="no progress bars (the default)")
-    rep.set_defaults(func=_cmd_reproduce)
 
-    des = sub.add_parser(
-        "design", help="Theorem 4.1: bounds, conditions, synthesis of gains and pinning")
+    des = add_command(
+        sub, "design", help="Theorem 4.1: bounds, conditions, synthesis of gains and pinning",
+        func=_cmd_design, exits=False, examples="""
+armsync design paper-fig4
+armsync design paper-fig5 --synthesize k --c-max 1000 --k-max 5000 --out out/d5""")
     des.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
     des.add_argument("--eps", type=float, help="the theorem's eps (default: design.eps or 10)")
     des.add_argument("--synthesize", choices=("c", "k", "mix"),
@@ -89,19 +78,15 @@ def _parser():
                           "synthesised design)")
     des.add_argument("--out", help="output folder for design.json, design.md and the "
                                    "synthesised scenario (default out/design-NAME)")
-    des.set_defaults(func=_cmd_design)
 
-    bat = sub.add_parser("batch", help="many runs of a scenario in one compiled solve; one "
-                                       "Parquet row per run")
+    bat = add_command(
+        sub, "batch", help="many runs of a scenario in one compiled solve; one Parquet row "
+                           "per run", func=_cmd_batch, exits=False, examples="""
+armsync batch paper-continuous --inverse damped --vary "agents.q0=uniform(-3.1416, 3.1416)" --runs 100 --out out/mc
+armsync batch net-periodic --vary "control.leader.period=0.02,0.05" --out out/front
+armsync report out/mc --out out/mc/report.html""")
     bat.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
-    bat.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC",
-                     help="what to vary: a list (1,2,3), linspace(A,B,N), range(A,B,STEP), "
-                          "uniform(A,B), normal(M,S), loguniform(A,B), perturb(S); fields "
-                          "control.k, control.k[I], control.lambda, control.c, "
-                          "desired.params.NAME, agents.q0, agents[I].q0[J], schedule.seed, "
-                          "control.leader.NAME and control.neighbours.NAME (law = "
-                          "'networked': threshold, relative, period, min_interval, loss, "
-                          "delay, delay_max, quantum)")
+    bat.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC", help=VARY_HELP)
     bat.add_argument("--runs", type=int, default=1,
                      help="runs per grid point (distributions are drawn for each)")
     bat.add_argument("--seed", type=int, default=0, help="seed of the random draws")
@@ -114,34 +99,37 @@ def _parser():
     bat.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
     bat.add_argument("--out", required=True, help="output folder (resumes if interrupted)")
     bat.add_argument("--quiet", action="store_true", help="no progress bar")
-    bat.set_defaults(func=_cmd_batch)
 
-    cmp_ = sub.add_parser("compare", help="run several scenarios and compare error, traffic "
-                                          "and effort in one table and one figure")
-    cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO",
-                      help="TOML files or built-in names (see `armsync list`)")
+    cmp_ = add_command(
+        sub, "compare", help="compare runs: run several scenarios, or read several saved run "
+                             "folders, and set error, traffic and effort side by side",
+        func=_cmd_compare, examples="""
+armsync compare net-paper net-event net-periodic --out out/compare
+armsync compare out/fig4 out/fig5 --out out/fig4-vs-fig5   # saved runs: metric differences""")
+    cmp_.add_argument("scenarios", nargs="+", metavar="SCENARIO|RUN",
+                      help="TOML files or built-in names (run here), or run folders written "
+                           "by `armsync run` (read, not rerun); not both kinds at once")
     cmp_.add_argument("--out", default="out/compare",
-                      help="folder for compare.json and compare.png (default out/compare)")
+                      help="folder for compare.json, compare.md and compare.png "
+                           "(default out/compare)")
     cmp_.add_argument("--settle-time", type=float,
                       help="T0 [s] of all runs (default: the scenarios' output.settle_time; "
                            "the largest if they differ)")
     cmp_.add_argument("--inverse", choices=("exact", "damped"),
-                      help="override control.inverse of every scenario")
-    cmp_.set_defaults(func=_cmd_compare)
+                      help="override control.inverse of every scenario (not for run folders)")
 
-    exo = sub.add_parser("exosystem", help="print x_d(t), a sum of sinusoids, as the [desired] "
-                                           "table of an exosystem (kind = \"exosystem\")")
+    exo = add_command(
+        sub, "exosystem", help="print x_d(t), a sum of sinusoids, as the [desired] table of "
+                               "an exosystem (kind = \"exosystem\")",
+        func=_cmd_exosystem, exits=False, examples="""
+armsync exosystem --omega 3 --omega 2 "2*sin(3*t + 1)" "cos(2*t + 6)"
+""")
     exo.add_argument("expressions", nargs="+", metavar="EXPR",
                      help="x_d, one expression in t per task coordinate (put -- before "
                           "the first if it starts with -)")
     exo.add_argument("--omega", type=float, action="append", required=True, metavar="W",
                      help="a frequency [rad/s] of x_d (repeat for each)")
     exo.add_argument("--t0", type=float, default=0.0, help="the instant of w0 [s] (default 0)")
-    exo.set_defaults(func=_cmd_exosystem)
-
-    lst = sub.add_parser("list", help="list the built-in scenarios")
-    lst.set_defaults(func=_cmd_list)
-    return p
 
 
 def _cmd_run(args) -> int:
@@ -154,12 +142,12 @@ def _cmd_run(args) -> int:
         scenario = scenario.with_inverse(args.inverse)
     if args.save:
         scenario = dataclasses.replace(scenario, save=args.save)
-    if scenario.save == "metrics" and (args.csv or scenario.csv):
-        raise ArmsyncError("--csv needs the trajectory; this run saves metrics only "
-                           "(--save metrics or output.save)")
-    if scenario.save == "metrics" and args.figures:
-        raise ArmsyncError("--figures needs the trajectory; this run saves metrics only "
-                           "(--save metrics or output.save)")
+    if scenario.save == "metrics":
+        for flag, given in (("--csv", args.csv or scenario.csv), ("--wide-csv", args.wide_csv),
+                            ("--mat", args.mat), ("--figures", args.figures)):
+            if given:
+                raise ArmsyncError(f"{flag} needs the trajectory; this run saves metrics only "
+                                   "(--save metrics or output.save)")
     settle = scenario.settle_time if args.settle_time is None else args.settle_time
     t0, t1 = scenario.t_span
     if not t0 <= settle <= t1:
@@ -167,7 +155,8 @@ def _cmd_run(args) -> int:
     print(f"armsync run: {scenario.name} ({scenario.n_agents} agents, {scenario.control.law} "
           f"law, {scenario.control.inverse} inverse, t in [{t0:g}, {t1:g}] s)")
     result = run_scenario(scenario, progress=_want_progress(args, scenario))
-    metrics = write_run(result, args.out, settle_time=settle, csv=args.csv or scenario.csv)
+    metrics = write_run(result, args.out, settle_time=settle, csv=args.csv or scenario.csv,
+                        wide_csv=args.wide_csv, mat=args.mat)
     t = result.timings
     print(f"status: {result.status.code} ({result.status.message})")
     print(format_passages(result.passages, metrics["overall"]["passages"]))
@@ -179,9 +168,8 @@ def _cmd_run(args) -> int:
     err = o["max_error_after_t0"]
     print(f"max ||x_i - x_d|| for t >= {settle:g} s: "
           f"{'n/a (stopped before T0)' if err is None else f'{err:.4g} m'}; "
-          f"final {o['final_error']:.4g} m; effort {o['control_effort']:.4g}; "
-          f"work time {metrics['transmission_fraction']:.1%} of the horizon (the schedule's; "
-          "the traffic line counts the messages)")
+          f"final {o['final_error']:.4g} m; effort {o['control_effort']:.4g}"
+          + _work_share(metrics))
     comm = metrics.get("communication")
     print(format_traffic(None if comm is None else comm["summary"]))
     print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
@@ -190,22 +178,27 @@ def _cmd_run(args) -> int:
     return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
 
 
-def write_run_figures(result, scenario, out) -> list:
-    """``run --figures``: OUT/paths.png (plot_paths, or plot_paths_3d for a 3-D task) and
-    OUT/arms.png (plot_arm_snapshots); prints what was written, and why arms.png was not
-    for a robot model that cannot be drawn."""
-    from pathlib import Path
+def _work_share(metrics: dict) -> str:
+    """The work time's share of the time simulated (the schedule's; the traffic line counts
+    the messages), and of the horizon when the run stopped early."""
+    share, horizon = metrics["transmission_fraction"], metrics["transmission_fraction_horizon"]
+    if share is None:
+        return "; work time n/a (nothing simulated)"
+    text = f"; work time {share:.1%} of the time simulated"
+    if metrics["status"] != "ok":
+        text += f" ({horizon:.1%} of the horizon)"
+    return text + " (the schedule's; the traffic line counts the messages)"
 
-    from armsync.plots import plot_paths
-    from armsync.plots_arms import plot_arm_snapshots, plot_paths_3d
-    from armsync.robots import PlanarArm
+
+def write_run_figures(result, scenario, out) -> list:
+    """``run --figures``: every figure of ``armsync plot`` that applies to the run in
+    OUT/figures (PNG), and OUT/arms.png (plot_arm_snapshots); prints what was written, and
+    why arms.png was not for a robot model that cannot be drawn."""
+    from armsync.plots_arms import plot_arm_snapshots
+    from armsync.plots_run import write_figures
 
     out = Path(out)
-    labels = [f"agent {i + 1}" for i in range(result.n_agents)]
-    m = result.x.shape[-1]
-    spatial = m in (3, 6) and not any(isinstance(a, PlanarArm) for a in scenario.arms)
-    draw = plot_paths_3d if spatial else plot_paths
-    written = [draw(result, out / "paths.png", labels=labels)]
+    written = list(write_figures(result, out / "figures", formats=("png",)))
     try:
         written.append(plot_arm_snapshots(result, scenario.arms, out / "arms.png"))
     except ValueError as exc:
@@ -225,59 +218,6 @@ def _want_progress(args, scenario) -> bool:
         return False
     t0, t1 = scenario.t_span
     return args.progress or scenario.n_agents * (t1 - t0) >= LONG_RUN_AGENT_SECONDS
-
-
-def _cmd_show(args) -> int:
-    from armsync.scenario import load_scenario
-
-    s = load_scenario(args.scenario)
-    t0, t1 = s.t_span
-    spec = s.control
-    info = dict(
-        name=s.name,
-        source=s.source,
-        description=s.description,
-        agents=[
-            dict(agent=i + 1, robot=r, n_dof=a.n_dof, q0=s.q0[i].tolist(),
-                 dq0=s.dq0[i].tolist(), pinned=bool(spec.pinned[i]), k=float(spec.k[i]))
-            for i, (r, a) in enumerate(zip(s.robot_names, s.arms))
-        ],
-        graph=s.graph.summary(),
-        desired=dict(x=list(s.desired.expressions or ()),
-                     params=dict(zip(s.desired.param_names, s.desired.params.tolist()))),
-        schedule=s.schedule.summary(t0, t1),
-        control=dict(law=spec.law, lam=spec.lam, c=spec.c, inverse=spec.inverse,
-                     damping=spec.damping, sliding=spec.sliding),
-        solver=dataclasses.asdict(s.solver),
-        simulation=dict(t0=t0, t1=t1, save_dt=s.save_dt, settle_time=s.settle_time),
-    )
-    if args.json:
-        from armsync.io import json_text
-
-        sys.stdout.write(json_text(info))
-        return EXIT_OK
-    print(f"{s.name}: {s.description}\n  source: {s.source}")
-    print(f"  horizon [{t0:g}, {t1:g}] s, saved every {s.save_dt:g} s, T0 = {s.settle_time:g} s")
-    print("agents:")
-    for a in info["agents"]:
-        pin = f"pinned, k = {a['k']:g}" if a["pinned"] else "not pinned"
-        print(f"  {a['agent']}: {a['robot']} ({a['n_dof']} joints), q0 = {a['q0']}, "
-              f"dq0 = {a['dq0']}, {pin}")
-    g = info["graph"]
-    print("graph:")
-    for key, value in g.items():
-        print(f"  {key}: {value}")
-    print(f"desired: x_d(t) = ({', '.join(info['desired']['x'])})"
-          + (f", params {info['desired']['params']}" if info["desired"]["params"] else ""))
-    print("schedule:")
-    for key, value in info["schedule"].items():
-        print(f"  {key}: {value}")
-    c = info["control"]
-    print(f"control: law {c['law']}, lambda = {c['lam']:g}, c = {c['c']:g}, "
-          f"inverse {c['inverse']}" + (f" (mu = {c['damping']:g} m, {c['sliding']} form of s)"
-                                       if c["inverse"] == "damped" else ""))
-    print("solver: " + ", ".join(f"{k} = {v}" for k, v in info["solver"].items()))
-    return EXIT_OK
 
 
 def _cmd_reproduce(args) -> int:
@@ -340,6 +280,21 @@ def _cmd_batch(args) -> int:
 
 def _cmd_compare(args) -> int:
     from armsync.report.compare import compare_scenarios, format_table
+    from armsync.report.compare_runs import compare_runs, format_differences, is_run_folder
+
+    folders = [is_run_folder(s) for s in args.scenarios]
+    if any(folders):
+        if not all(folders):
+            mixed = [s for s, f in zip(args.scenarios, folders) if not f]
+            raise ArmsyncError(f"compare: {', '.join(mixed)} not run folders (no result.nc) "
+                               "while others are; compare either run folders or scenarios")
+        if args.inverse:
+            raise ArmsyncError("compare --inverse: saved runs are read, not rerun; rerun them "
+                               "with `armsync run --inverse` first")
+        report = compare_runs(args.scenarios, args.out, settle_time=args.settle_time)
+        print(format_differences(report))
+        print(f"wrote {', '.join(report['files'].values())}")
+        return EXIT_OK if all(r["status"] == "ok" for r in report["runs"]) else EXIT_RUN_STOPPED
 
     report = compare_scenarios(args.scenarios, args.out, settle_time=args.settle_time,
                                inverse=args.inverse, log=lambda m: print(m, file=sys.stderr))
@@ -359,15 +314,3 @@ def _cmd_exosystem(args) -> int:
     sys.stdout.write(f"# x_d(t) = ({shown}), omega = {', '.join(f'{w:g}' for w in args.omega)}"
                      f" rad/s (armsync exosystem)\n" + toml_table(exo))
     return EXIT_OK
-
-
-def _cmd_list(args) -> int:
-    from armsync.scenario import builtin_names, load_scenario
-
-    for name in builtin_names():
-        print(f"{name}: {load_scenario(name).description}")
-    return EXIT_OK
-
-
-if __name__ == "__main__":
-    sys.exit(main())

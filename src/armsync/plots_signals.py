@@ -1,0 +1,157 @@
+"""Time series of a run beside the tracking errors (:func:`armsync.plots.plot_error_panels`):
+|det J_i| with the singular watch and the unwatched passages through det J_i = 0, the
+pinning and coupling torques, and the joint angles.
+
+As everywhere in the figure modules: each function returns the Figure when ``path`` is
+None, else writes the file (PNG, PDF or SVG by its suffix) and returns its path; the time
+axis ends where the run ended; legends sit right of the axes; agent i keeps colour C{i-1}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.transforms import blended_transform_factory
+
+from armsync.plots import (
+    LOG_FLOOR,
+    agent_color,
+    agent_labels,
+    log_axis,
+    mark_stop,
+    new_figure,
+    outside_legend,
+    save_figure,
+    set_title,
+    shade_intermittent,
+    time_axis,
+)
+from armsync.result import Result
+
+THRESHOLD_STYLE = dict(color="red", lw=1.0, ls=":")
+PANEL_HEIGHT = 1.6  # [in] per joint panel of plot_joints
+
+
+def singular_threshold_of(result: Result, threshold):
+    """``threshold``, else ``metadata["singular_threshold"]`` (None: the watch is off),
+    else the solver's ``singular_threshold``; None or 0 means no watch."""
+    if threshold is None:
+        meta = result.metadata or {}
+        threshold = (meta["singular_threshold"] if "singular_threshold" in meta
+                     else (result.solver or {}).get("singular_threshold"))
+    return float(threshold) if threshold else None
+
+
+def pinned_of(result: Result, pinned) -> list[int]:
+    """1-based pinned agents: ``pinned``, else ``metadata["pinned"]``, else none known."""
+    if pinned is None:
+        pinned = (result.metadata or {}).get("pinned") or []
+    pinned = [int(i) for i in pinned]
+    bad = [i for i in pinned if not 1 <= i <= result.n_agents]
+    if bad:
+        raise ValueError(f"pinned = {pinned!r}: agents {bad} outside 1..{result.n_agents}")
+    return pinned
+
+
+def plot_manipulability(result: Result, path=None, *, title=None, labels=None,
+                        threshold=None):
+    """The ``manipulability`` figure: |det J_i(q_i)| of each agent over time (log axis;
+    sqrt(det J J^T) for a redundant arm). Marked: the singular watch's ``threshold``
+    (default: the run's ``singular_threshold``; it stops the run only where the law uses
+    J_i^{-1}), the stop, and every unwatched passage through det J_i = 0 in
+    ``result.passages`` (a triangle at the bottom, in the agent's colour: legal, e.g. in rest
+    time where law (9) applies no torque). Work time shaded for an intermittent law. The
+    Figure, or the path written."""
+    fig, (ax,) = new_figure(figsize=(8.6, 4.4))
+    shade_intermittent(ax, result)
+    det = np.asarray(result.manipulability, dtype=float)
+    for i, label in enumerate(agent_labels(result, labels)):
+        ax.plot(result.t, np.maximum(det[:, i], LOG_FLOOR), lw=1.2, color=agent_color(i),
+                label=label)
+    handles = ax.get_legend_handles_labels()[0]
+    threshold = singular_threshold_of(result, threshold)
+    if threshold is not None:
+        handles.append(ax.axhline(threshold, **THRESHOLD_STYLE,
+                                  label=f"singular watch |det J| = {threshold:g}"))
+    mark_stop(ax, result)
+    if result.passages:
+        # x in data, y in axes: the passages sit on the bottom edge whatever the decades.
+        at_bottom = blended_transform_factory(ax.transData, ax.transAxes)
+        for p in result.passages:
+            ax.plot(p["t"], 0.03, "^", color=agent_color(p["agent"] - 1), mec="k", ms=7,
+                    transform=at_bottom, clip_on=False, zorder=5)
+        listed = len(result.passages)
+        total = listed if result.passage_counts is None else int(np.sum(result.passage_counts))
+        count = f"{listed}" if total == listed else f"first {listed} of {total}"
+        handles.append(Line2D([], [], ls="", marker="^", color="0.6", mec="k", ms=7,
+                              label=f"passage through det J = 0, unwatched ({count})"))
+    handles += [h for h in ax.get_legend_handles_labels()[0] if h.get_label() == "work time"
+                or h.get_label().startswith("stopped (")]
+    log_axis(ax, np.append(det, threshold or np.inf))
+    time_axis(ax, result)
+    ax.set_ylabel(r"$|\det J_i(q_i)|$")
+    ax.grid(True, which="major", alpha=0.3)
+    outside_legend(fig, handles)
+    set_title(fig, result, title, "Manipulability")
+    return save_figure(fig, path)
+
+
+def plot_torques(result: Result, path=None, *, title=None, labels=None, pinned=None):
+    """The ``torques`` figure: the norm per agent of the pinning torque ||u_i(t)|| (top) and
+    of the coupling torque (bottom), log axes [N m].
+
+    Norms per agent rather than per-joint panels: with 6 agents of 2 to 7 joints, per-joint
+    panels are 12 to 42 curves in up to 7 panels, and their scale hides which agent works
+    hard; a norm keeps one curve per agent, one colour per agent, for any number of joints
+    (the per-joint torques are in result.nc). Log axes because the torques near a singular
+    J^{-1} grow by decades before a stop; instants of zero torque (rest time of law (9),
+    an agent that is not pinned) leave gaps. Only pinned agents (``pinned``, default
+    ``metadata["pinned"]``) are drawn in the top panel when they are known. The Figure,
+    or the path written."""
+    result._need_trajectory("plot_torques")
+    names = agent_labels(result, labels)
+    pinned = pinned_of(result, pinned)
+    fig, (ax_u, ax_c) = new_figure(2, 1, figsize=(8.6, 6.0), sharex=True)
+    u = np.linalg.norm(result.u, axis=-1)
+    c = np.linalg.norm(result.coupling, axis=-1)
+    for ax, values, what in ((ax_u, u, "pinning"), (ax_c, c, "coupling")):
+        shade_intermittent(ax, result)
+        for i, name in enumerate(names):
+            if what == "pinning" and pinned and i + 1 not in pinned:
+                continue
+            ax.plot(result.t, np.where(values[:, i] > 0, values[:, i], np.nan), lw=1.1,
+                    color=agent_color(i), label=name)
+        mark_stop(ax, result)
+        ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+    ax_u.set_ylabel(r"$\|u_i(t)\|$ [N m]")
+    ax_c.set_ylabel("norm [N m]")
+    who = f" (pinned agents {', '.join(map(str, pinned))})" if pinned else ""
+    ax_u.set_title(f"pinning torque{who}", fontsize="small")
+    ax_c.set_title("coupling torque", fontsize="small")
+    time_axis(ax_c, result)
+    handles = [Line2D([], [], color=agent_color(i), lw=1.5, label=n) for i, n in enumerate(names)]
+    outside_legend(fig, handles + ax_c.get_legend_handles_labels()[0])
+    set_title(fig, result, title, "Torques")
+    return save_figure(fig, path)
+
+
+def plot_joints(result: Result, path=None, *, title=None, labels=None):
+    """The ``joints`` figure: joint angles q_{i,k}(t) [rad], one panel per joint k, one
+    curve per agent; work time shaded for an intermittent law, the stop marked. The Figure,
+    or the path written."""
+    result._need_trajectory("plot_joints")
+    names = agent_labels(result, labels)
+    n_dof = result.q.shape[-1]
+    fig, axes = new_figure(n_dof, 1, figsize=(8.6, 1.2 + PANEL_HEIGHT * n_dof), sharex=True)
+    for k, ax in enumerate(axes):
+        shade_intermittent(ax, result)
+        for i, name in enumerate(names):
+            ax.plot(result.t, result.q[:, i, k], lw=1.1, color=agent_color(i), label=name)
+        mark_stop(ax, result)
+        ax.set_ylabel(rf"$q_{{i,{k + 1}}}$ [rad]")
+        ax.grid(True, alpha=0.3)
+    time_axis(axes[-1], result)
+    outside_legend(fig, axes[0].get_legend_handles_labels()[0])
+    set_title(fig, result, title, "Joint angles")
+    return save_figure(fig, path)
