@@ -6,7 +6,28 @@ builtin that fits it, so callers may catch either.
 
 
 class ArmsyncError(Exception):
-    """Base class of all armsync errors."""
+    """Base class of all armsync errors.
+
+    ``errors`` lists the problems the message reports, one string each: a check that
+    collects (the scenario loader, a table with several unknown keys) raises one error for
+    all of them; any other error holds its own message alone.
+    """
+
+    def __init__(self, *args, errors=None):
+        super().__init__(*args)
+        self.errors = list(errors) if errors else [str(args[0]) if args else ""]
+
+    @classmethod
+    def listing(cls, problems, *, where: str = ""):
+        """One error of this class for ``problems`` (a non-empty list of messages): a single
+        problem reads as its own message; several read as a first line that counts them
+        (naming ``where``, e.g. a scenario file) and one problem a line."""
+        problems = list(problems)
+        if len(problems) == 1:
+            return cls(problems[0], errors=problems)
+        place = f" in {where}" if where else ""
+        lines = "\n".join(f"  {p}" for p in problems)
+        return cls(f"{len(problems)} errors{place}:\n{lines}", errors=problems)
 
 
 class ScenarioError(ArmsyncError, ValueError):

@@ -5,13 +5,21 @@ from: "robots.arm.link_masses[2] = -1.0: expected a finite number > 0"."""
 
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["is_integral", "is_real", "no_unknown", "real", "required", "shown", "vector"]
+from armsync.errors import ArmsyncError
+
+__all__ = ["FAILED", "Problems", "is_integral", "is_real", "no_unknown", "raise_listing",
+           "real", "required", "shown", "unknown_keys", "vector"]
+
+# How close a misspelt key must be to an allowed one for "did you mean" (difflib's ratio:
+# 0.6 is its default; "lamda" -> "lambda" scores 0.91, "colour" -> "solver" 0.5).
+SUGGESTION_CUTOFF = 0.6
 
 
 def is_real(value) -> bool:
@@ -71,12 +79,69 @@ def vector(value, field: str, n: int | None = None, *, error: type[Exception] = 
     return np.asarray(entries, dtype=float)
 
 
+def unknown_keys(table: Mapping, field: str, allowed) -> list[str]:
+    """One message per key of ``table`` outside ``allowed`` (alphabetical), each with a
+    "did you mean" where an allowed key is close (difflib, ``SUGGESTION_CUTOFF``)."""
+    allowed = sorted(str(key) for key in allowed)
+    messages = []
+    for key in sorted(set(map(str, table)) - set(allowed)):
+        close = difflib.get_close_matches(key, allowed, n=1, cutoff=SUGGESTION_CUTOFF)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        messages.append(f"{field}.{key}: unknown field{hint}; allowed: {', '.join(allowed)}")
+    return messages
+
+
 def no_unknown(table: Mapping, field: str, allowed, *, error: type[Exception] = ValueError):
-    """Refuse keys of ``table`` outside ``allowed`` (the first, alphabetically)."""
-    unknown = sorted(set(table) - set(allowed))
-    if unknown:
-        raise error(f"{field}.{unknown[0]}: unknown field; allowed: "
-                    f"{', '.join(sorted(allowed))}")
+    """Refuse keys of ``table`` outside ``allowed``: one error that lists every unknown key
+    (:func:`unknown_keys`)."""
+    raise_listing(unknown_keys(table, field, allowed), error=error)
+
+
+def raise_listing(problems: Sequence[str], *, error: type[Exception] = ValueError,
+                  where: str = ""):
+    """Raise one ``error`` for ``problems`` if there are any (a single one reads as its own
+    message; see :meth:`armsync.errors.ArmsyncError.listing`)."""
+    if not problems:
+        return
+    if issubclass(error, ArmsyncError):
+        raise error.listing(problems, where=where)
+    raise error(problems[0] if len(problems) == 1 else "\n".join(problems))
+
+
+class Failed:
+    """The type of :data:`FAILED`, what :meth:`Problems.attempt` returns for a failed check
+    (compare with ``is FAILED``: a check may return None or a falsy value)."""
+
+    def __repr__(self):
+        return "FAILED"
+
+
+FAILED = Failed()
+
+
+class Problems:
+    """Collects the problems of independent checks, so that one error reports them all.
+
+    ``attempt(check, ...)`` returns what the check returns, or :data:`FAILED` after
+    recording the messages of the :class:`~armsync.errors.ArmsyncError` it raised (its
+    ``errors``); a check that depends on a failed one is skipped by its caller.
+    """
+
+    def __init__(self):
+        self.messages: list[str] = []
+
+    def add(self, messages: Sequence[str]):
+        self.messages.extend(messages)
+
+    def attempt(self, check: Callable, *args, **kwargs):
+        try:
+            return check(*args, **kwargs)
+        except ArmsyncError as exc:
+            self.messages.extend(getattr(exc, "errors", None) or [str(exc)])
+            return FAILED
+
+    def raise_if_any(self, *, error: type[Exception], where: str = ""):
+        raise_listing(self.messages, error=error, where=where)
 
 
 def required(table: Mapping, keys, field: str, *, error: type[Exception] = ValueError):

@@ -7,7 +7,9 @@ so it is exactly what ``armsync run`` reads from the written file.
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import tomli_w
@@ -43,8 +45,58 @@ def with_gains(scenario: Scenario, *, lam: float, c: float, k: Sequence[float],
 
 def scenario_toml(scenario: Scenario, *, header: str = "") -> str:
     """The scenario's table as TOML text that :func:`load_scenario` reads back unchanged."""
+    return table_toml(scenario.raw, header=header)
+
+
+def table_toml(table: Mapping, *, header: str = "") -> str:
+    """A scenario table (as ``Scenario.raw``) as TOML text, ``header`` as comment lines
+    above it; short arrays on one line (:func:`compact_toml`)."""
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    return comment + tomli_w.dumps(_plain(scenario.raw))
+    return comment + compact_toml(tomli_w.dumps(_plain(table)))
+
+
+def export_toml(scenario: Scenario) -> str:
+    """The scenario as a TOML file's text: a header comment naming its source, then its
+    table (``raw``, with ``name`` set), which :func:`load_scenario` reads back to the same
+    scenario (robot ``path`` entries are absolute already when it came from a file).
+
+    What is exported is the table the scenario was loaded from: a scenario changed with
+    ``dataclasses.replace`` after loading is exported as loaded."""
+    raw = dict(scenario.raw)
+    raw = {"name": scenario.name, **raw}  # a name taken from the file name is kept too
+    header = (f"Scenario {scenario.name!r}, exported from {scenario.source} by armsync.\n"
+              "Run it with: armsync run THIS_FILE --out DIR "
+              "(fields: docs/scenarios.md)")
+    return table_toml(raw, header=header)
+
+
+# A short array goes on one line ("q0 = [0.1, 1.2]"), as a person writes it; tomli_w puts
+# every item on a line of its own.
+SHORT_ARRAY = 72
+_ARRAY = re.compile(r"\[\n((?:[ ]+[^\]\s][^\n]*,\n)+)[ ]*\]")
+
+
+def compact_toml(text: str) -> str:
+    """``text`` (TOML from tomli_w) with every array of up to ``SHORT_ARRAY`` characters on
+    one line, innermost first; the text as given if that would change what it holds."""
+    def join(match: re.Match) -> str:
+        items = [line.strip()[:-1] for line in match.group(1).splitlines()]
+        if any(item.endswith("[") for item in items):
+            return match.group(0)
+        joined = "[" + ", ".join(items) + "]"
+        return joined if len(joined) <= SHORT_ARRAY else match.group(0)
+
+    compact = text
+    while True:
+        changed = _ARRAY.sub(join, compact)
+        if changed == compact:
+            break
+        compact = changed
+    try:
+        same = tomllib.loads(compact) == tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        same = False
+    return compact if same else text
 
 
 def _plain(value):

@@ -7,6 +7,7 @@ before anything is compiled: a scenario that loads can be simulated.
 from __future__ import annotations
 
 import dataclasses
+import html
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -21,14 +22,15 @@ from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
 from armsync.robots import AbstractArm, robot_from_table, stack_arms
-from armsync.validate import no_unknown
+from armsync.validate import FAILED, Problems, unknown_keys
 from armsync.schedules import Schedule
 from armsync.engine import SAVE_MODES, Network, SolverOptions, singular_start
 from armsync.engine.single import first_work_flag, segment_ends
 from armsync.scenario.sections import (DEFAULT_EPS, OUTPUT_KEYS, SIMULATION_KEYS, TOP_KEYS,
-                                       control_fields, default_threshold, design_fields,
-                                       parse_agents, parse_desired, parse_graph, parse_robots,
-                                       parse_schedule, parse_solver, read_number, read_table)
+                                       agent_count, control_fields, default_threshold,
+                                       design_fields, law_name, parse_agents, parse_desired,
+                                       parse_graph, parse_robots, parse_schedule, parse_solver,
+                                       raw_inverse, read_number, read_table)
 # Read by other modules as schema.PRINTED_FIGURES (the figures DesignSpec.printed may hold).
 from armsync.scenario.sections import PRINTED_FIGURES as PRINTED_FIGURES
 
@@ -97,6 +99,10 @@ class Scenario:
     def n_agents(self) -> int:
         return len(self.arms)
 
+    def _repr_html_(self) -> str:
+        """A summary for notebooks (Jupyter calls this): see :func:`scenario_html`."""
+        return scenario_html(self)
+
     def with_inverse(self, inverse: str, damping: float | None = None,
                      sliding: str | None = None) -> Scenario:
         """The same scenario with another Jacobian inverse (e.g. the damped fallback) and,
@@ -123,6 +129,55 @@ class Scenario:
         )
 
 
+def scenario_html(scenario: Scenario) -> str:
+    """An HTML summary of ``scenario``: name, description, agents and their robots, the
+    pinned agents and gains, graph facts, schedule and horizon (every user text escaped)."""
+    def esc(value) -> str:
+        return html.escape(str(value))
+
+    spec = scenario.control
+    t0, t1 = scenario.t_span
+    graph = scenario.graph.summary()
+    schedule = scenario.schedule.summary(t0, t1)
+    pinned = [int(i) + 1 for i in np.flatnonzero(spec.pinned)]
+    pinned_k = spec.k[spec.pinned]
+    if np.all(pinned_k == pinned_k[0]):
+        gains = f"k = {pinned_k[0]:g} for pinned agents {esc(pinned)}"
+    else:
+        gains = ", ".join(f"k<sub>{i}</sub> = {spec.k[i - 1]:g}" for i in pinned)
+    omegas = ""
+    if np.isfinite(schedule["omega1"]) and np.isfinite(schedule["omega2"]):
+        omegas = (f", &omega;<sub>1</sub> = {schedule['omega1']:g} s, &omega;<sub>2</sub> = "
+                  f"{schedule['omega2']:g} s")
+    agent_rows = "".join(
+        f"<tr><td>{i + 1}</td><td>{esc(robot)}</td><td>{esc(type(arm).__name__)}</td>"
+        f"<td>{arm.n_dof}</td><td>{esc(np.round(scenario.q0[i], 4).tolist())}</td>"
+        f"<td>{'pinned' if spec.pinned[i] else ''}</td></tr>"
+        for i, (robot, arm) in enumerate(zip(scenario.robot_names, scenario.arms)))
+    facts = {
+        "law": f"{spec.law}, {spec.inverse} inverse"
+               + (f" (damping {spec.damping:g} m)" if spec.inverse == "damped" else ""),
+        "gains": f"&lambda; = {spec.lam:g}, c = {spec.c:g}; {gains}",
+        "graph": (f"{graph['n_agents']} agents, {graph['n_edges']} edges; in-degree "
+                  f"{esc([int(d) for d in graph['in_degree']])}; spanning tree: "
+                  f"{'yes' if graph['has_spanning_tree'] else 'no'}"),
+        "schedule": (f"{esc(schedule['kind'])}: work fraction "
+                     f"{schedule['work_fraction']:.3f}{omegas}"),
+        "desired": esc(", ".join(getattr(scenario.desired, "expressions", None)
+                                 or [type(scenario.desired).__name__])),
+        "horizon": (f"[{t0:g}, {t1:g}] s, saved every {scenario.save_dt:g} s, errors after "
+                    f"T0 = {scenario.settle_time:g} s; solver {esc(scenario.solver.method)}"),
+        "source": esc(scenario.source),
+    }
+    fact_rows = "".join(f"<tr><th style='text-align:left'>{key}</th><td>{value}</td></tr>"
+                        for key, value in facts.items())
+    description = f"<p>{esc(scenario.description)}</p>" if scenario.description else ""
+    return (f"<div><h4>Scenario {esc(scenario.name)}</h4>{description}"
+            f"<table>{fact_rows}</table>"
+            "<table><tr><th>agent</th><th>robot</th><th>model</th><th>joints</th>"
+            f"<th>q0 [rad]</th><th></th></tr>{agent_rows}</table></div>")
+
+
 # --- entry points ------------------------------------------------------------------------
 def builtin_names() -> list[str]:
     files = resources.files(BUILTIN_PACKAGE)
@@ -133,17 +188,17 @@ def load_scenario(source: str | Path | Mapping) -> Scenario:
     """Load a scenario from a TOML file, a built-in name (``paper-fig4``...) or a dict."""
     if isinstance(source, Mapping):
         return scenario_from_dict(source, source_name="<dict>")
-    text, name = _read_source(source)
+    text, name = scenario_text(source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{name}: not valid TOML: {exc}") from None
     if Path(name).is_file():
-        data = _with_absolute_paths(data, Path(name).resolve().parent)
+        data = with_absolute_paths(data, Path(name).resolve().parent)
     return scenario_from_dict(data, source_name=name)
 
 
-def _with_absolute_paths(data: dict, folder: Path) -> dict:
+def with_absolute_paths(data: dict, folder: Path) -> dict:
     """``[robots.NAME] path`` (a URDF file) is relative to the scenario file: made absolute
     here, so that the scenario's tables (written back by ``armsync design`` or a sweep into
     another folder) keep pointing at the same file."""
@@ -158,7 +213,9 @@ def _with_absolute_paths(data: dict, folder: Path) -> dict:
     return {**data, "robots": fixed}
 
 
-def _read_source(source) -> tuple[str, str]:
+def scenario_text(source: str | Path) -> tuple[str, str]:
+    """The TOML text of a scenario file or built-in, and its name (the file path as given,
+    or the built-in's name). Raises ScenarioError for neither."""
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
@@ -174,73 +231,117 @@ def _read_source(source) -> tuple[str, str]:
 
 
 def scenario_from_dict(data: Mapping, *, source_name: str = "<dict>") -> Scenario:
-    """Validate a parsed scenario. Raises ScenarioError naming the first bad field."""
+    """Validate a parsed scenario. Raises one ScenarioError that lists every problem found
+    (``errors``, one message each): each section is checked on its own, and a section that
+    needs one that failed (the agents need the robots) is skipped, not reported twice."""
     try:
         return _build(dict(data), source_name)
     except ScenarioError:
         raise
     except ArmsyncError as exc:  # errors of the lower layers already name their field
-        raise ScenarioError(str(exc)) from exc
+        raise ScenarioError(str(exc), errors=getattr(exc, "errors", None)) from exc
 
 
 # --- the assembly (each section parsed in armsync.scenario.sections) -------------------
+def _failed(*values) -> bool:
+    return any(value is FAILED for value in values)
+
+
 def _build(data: dict, source_name: str) -> Scenario:
-    no_unknown(data, "scenario", TOP_KEYS, error=ScenarioError)
+    problems = Problems()
+    problems.add(unknown_keys(data, "scenario", TOP_KEYS))
+    name = problems.attempt(_name, data, source_name)
+    description = problems.attempt(_description, data)
+
+    robots = problems.attempt(parse_robots, data)
+    agents = FAILED if robots is FAILED else problems.attempt(parse_agents, data, robots)
+    # The graph needs only how many agents there are, which the [[agents]] tables say
+    # even when a robot is bad.
+    n_agents = agent_count(data)
+    graph = FAILED if n_agents is None else problems.attempt(parse_graph, data, n_agents)
+    desired = FAILED if agents is FAILED else problems.attempt(parse_desired, data,
+                                                                agents[1][0])
+    t_span = problems.attempt(_horizon, data)
+    fields = FAILED if graph is FAILED else problems.attempt(control_fields, data, graph)
+    control = FAILED if fields is FAILED else ControlSpec(**fields)
+    context = FAILED
+    if not _failed(agents, graph, desired, control, t_span):
+        context = _context(agents[1], graph, desired, t_span, data.get("robots"), agents[0])
+        # the law checks its own keys now, before anything is compiled
+        if problems.attempt(_law, control, context) is FAILED:
+            context = FAILED
+    law = law_name(data) if control is FAILED else control.law
+    schedule = FAILED if law is None else problems.attempt(parse_schedule, data, law)
+    inverse = raw_inverse(data) if control is FAILED else control.inverse
+    solver = problems.attempt(parse_solver, data, inverse)
+    if not _failed(desired, t_span):
+        problems.attempt(desired.check_finite, *t_span, field="desired.x")
+    output = problems.attempt(_output, data, None if t_span is FAILED else t_span)
+    design = problems.attempt(design_fields, data)
+    problems.raise_if_any(error=ScenarioError, where=f"scenario {source_name}")
+
+    robot_names, arms, q0, dq0 = agents
+    _check_initial_jacobians(arms, graph, control, schedule, q0, solver, context)
+    return Scenario(
+        name=name, description=description, robot_names=robot_names, arms=tuple(arms),
+        q0=q0, dq0=dq0, graph=graph, desired=desired, schedule=schedule, control=control,
+        solver=solver, t_span=t_span, source=source_name, raw=data,
+        design=DesignSpec(**design), **output,
+    )
+
+
+def _name(data: dict, source_name: str) -> str:
     name = data.get("name", Path(source_name).stem if source_name != "<dict>" else "scenario")
     if not isinstance(name, str) or not name:
         raise ScenarioError(f"name = {name!r}: expected a non-empty string")
+    return name
+
+
+def _description(data: dict) -> str:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(f"description = {description!r}: expected a string")
+    return description
 
-    robots = parse_robots(data)
-    robot_names, arms, q0, dq0 = parse_agents(data, robots)
-    n_agents = len(arms)
-    graph = parse_graph(data, n_agents)
-    desired = parse_desired(data, arms[0])
 
+def _horizon(data: dict) -> tuple[float, float]:
     sim = read_table(data, "simulation", "simulation", SIMULATION_KEYS)
     t0 = read_number(sim, "t0", "simulation", default=0.0)
     t1 = read_number(sim, "t1", "simulation")
     if not t1 > t0:
         raise ScenarioError(f"simulation.t1 = {t1:g}: expected a time after t0 = {t0:g}")
+    return t0, t1
 
-    control = ControlSpec(**control_fields(data, graph))
-    context = _context(arms, graph, desired, (t0, t1), data.get("robots"), robot_names)
-    _law(control, context)  # the law checks its own keys now, before anything is compiled
-    schedule = parse_schedule(data, control.law)
-    solver = parse_solver(data, control.inverse)
-    desired.check_finite(t0, t1, field="desired.x")
 
+def _output(data: dict, t_span: tuple[float, float] | None) -> dict:
+    """The [output] table: ``save_dt``, ``settle_time``, ``csv`` and ``save`` of a
+    :class:`Scenario`. Without a horizon (``t_span`` None: [simulation] is bad) the checks
+    against it are skipped."""
+    problems = Problems()
     out = read_table(data, "output", "output", OUTPUT_KEYS, required=False)
-    save_dt = read_number(out, "save_dt", "output", default=0.01, gt=0)
-    if save_dt > t1 - t0:
-        raise ScenarioError(
-            f"output.save_dt = {save_dt:g}: longer than the horizon {t1 - t0:g} s"
-        )
-    settle = read_number(out, "settle_time", "output", default=t0 + 0.5 * (t1 - t0))
-    if not t0 <= settle <= t1:
-        raise ScenarioError(
-            f"output.settle_time = {settle:g}: expected a time in [{t0:g}, {t1:g}]"
-        )
+    save_dt = problems.attempt(read_number, out, "save_dt", "output", default=0.01, gt=0)
+    settle = None
+    if t_span is not None:
+        t0, t1 = t_span
+        if save_dt is not FAILED and save_dt > t1 - t0:
+            problems.add([f"output.save_dt = {save_dt:g}: longer than the horizon "
+                          f"{t1 - t0:g} s"])
+        settle = problems.attempt(read_number, out, "settle_time", "output",
+                                  default=t0 + 0.5 * (t1 - t0))
+        if settle is not FAILED and not t0 <= settle <= t1:
+            problems.add([f"output.settle_time = {settle:g}: expected a time in "
+                          f"[{t0:g}, {t1:g}]"])
     csv_flag = out.get("csv", False)
     if not isinstance(csv_flag, bool):
-        raise ScenarioError(f"output.csv = {csv_flag!r}: expected true or false")
+        problems.add([f"output.csv = {csv_flag!r}: expected true or false"])
     save = out.get("save", "trajectory")
     if save not in SAVE_MODES:
-        raise ScenarioError(f"output.save = {save!r}: expected one of {', '.join(SAVE_MODES)}")
-    if save == "metrics" and csv_flag:
-        raise ScenarioError('output.csv = true needs the trajectory; output.save = "metrics" '
-                            "keeps only the errors")
-
-    design = DesignSpec(**design_fields(data))
-    _check_initial_jacobians(arms, graph, control, schedule, q0, solver, context)
-    return Scenario(
-        name=name, description=description, robot_names=robot_names, arms=tuple(arms),
-        q0=q0, dq0=dq0, graph=graph, desired=desired, schedule=schedule, control=control,
-        solver=solver, t_span=(t0, t1), save_dt=save_dt, settle_time=settle, csv=csv_flag,
-        source=source_name, raw=data, design=design, save=save,
-    )
+        problems.add([f"output.save = {save!r}: expected one of {', '.join(SAVE_MODES)}"])
+    elif save == "metrics" and csv_flag is True:
+        problems.add(['output.csv = true needs the trajectory; output.save = "metrics" '
+                      "keeps only the errors"])
+    problems.raise_if_any(error=ScenarioError)
+    return dict(save_dt=save_dt, settle_time=settle, csv=csv_flag, save=save)
 
 
 def build_network(scenario: Scenario) -> Network:

@@ -18,7 +18,7 @@ from armsync.exosystem import Exosystem
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
 from armsync.robots import AbstractArm, robot_from_table
-from armsync.validate import no_unknown, real
+from armsync.validate import Problems, no_unknown, real
 from armsync.schedules import AlwaysOn, Schedule, schedule_from_table
 from armsync.engine import ERROR_NORMS, SOLVERS, SolverOptions
 from armsync.engine.options import MAX_EVENT_LOG
@@ -26,9 +26,10 @@ from armsync.engine.options import MAX_EVENT_LOG
 __all__ = [
     "AGENT_KEYS", "CONTROL_KEYS", "DEFAULT_DAMPING", "DEFAULT_EPS", "DESIGN_KEYS",
     "DESIRED_KEYS", "GRAPH_KEYS", "OUTPUT_KEYS", "PRINTED_BOUNDS_KEYS", "PRINTED_FIGURES",
-    "SIMULATION_KEYS", "SOLVER_KEYS", "TOP_KEYS", "control_fields", "default_threshold",
-    "design_fields", "parse_agents", "parse_desired", "parse_graph", "parse_robots",
-    "parse_schedule", "parse_solver", "read_matrix", "read_number", "read_table", "read_vector",
+    "SIMULATION_KEYS", "SOLVER_KEYS", "TOP_KEYS", "agent_count", "control_fields",
+    "default_threshold", "design_fields", "law_name", "parse_agents", "parse_desired",
+    "parse_graph", "parse_robots", "parse_schedule", "parse_solver", "raw_inverse",
+    "read_matrix", "read_number", "read_table", "read_vector",
 ]
 
 TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "schedule",
@@ -127,11 +128,40 @@ def design_fields(data) -> dict:
 
 
 def parse_robots(data) -> dict[str, AbstractArm]:
+    """The [robots.NAME] tables as arms; every bad robot is reported (one error)."""
     table = data.get("robots")
     if not isinstance(table, Mapping) or not table:
         raise ScenarioError("robots: missing; give at least one [robots.NAME] table")
     # Each kind validates its own table (armsync.robots.ROBOT_KINDS).
-    return {name: robot_from_table(spec, f"robots.{name}") for name, spec in table.items()}
+    problems = Problems()
+    robots = {name: problems.attempt(robot_from_table, spec, f"robots.{name}")
+              for name, spec in table.items()}
+    problems.raise_if_any(error=ScenarioError)
+    return robots
+
+
+def agent_count(data) -> int | None:
+    """How many [[agents]] tables the scenario has (None if ``agents`` is no list of them)."""
+    agents = data.get("agents")
+    return len(agents) if isinstance(agents, list) and agents else None
+
+
+def law_name(data) -> str | None:
+    """``control.law`` where it names a law (the default where the key is left out), else
+    None: what the schedule's check needs when the rest of [control] is bad."""
+    table = data.get("control")
+    if not isinstance(table, Mapping):
+        return None
+    law = table.get("law", "intermittent")
+    return law if isinstance(law, str) and law in LAW_KINDS else None
+
+
+def raw_inverse(data) -> str:
+    """``control.inverse`` where it names an inverse, else the default ``"exact"``: what
+    the solver's defaults need when the rest of [control] is bad."""
+    table = data.get("control")
+    inverse = table.get("inverse", "exact") if isinstance(table, Mapping) else "exact"
+    return inverse if isinstance(inverse, str) and inverse in INVERSES else "exact"
 
 
 def parse_agents(data, robots):
