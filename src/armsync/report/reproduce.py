@@ -316,10 +316,21 @@ def paper_claims(runs: dict, figures: dict | None = None) -> list[dict]:
                 f"work time {_fmt(o['max_error_after_t0_work'])} m, rest time "
                 f"{_fmt(o['max_error_after_t0_rest'])} m; pinned agents in work time "
                 f"{pinned_work:.3g} m", shows=shows)
-    f4 = runs["paper-fig4"]["exact"]["transmission_fraction"]
-    fc = runs["paper-continuous"]["exact"]["transmission_fraction"]
+    # Work time over the time each run simulated; an exact run that stopped early also
+    # gives the schedule's share of the whole horizon (what a finished run would send).
+    f4, fc = (runs[name]["exact"] for name in ("paper-fig4", "paper-continuous"))
+
+    def share(m):
+        text = f"{m['transmission_fraction']:.3f} of the time simulated"
+        if m["status"] != "ok":
+            text += (f" (to {m['t_end']:.4g} s; {m['transmission_fraction_horizon']:.3f} of "
+                     "the horizon)")
+        return text
+
     add("intermittent control transmits x_d less often than law (28)",
-        "greatly reduces transmission", f"{f4:.3f} of the time vs {fc:.3f}", f4 < fc,
+        "greatly reduces transmission", f"{share(f4)} vs {share(fc)}",
+        f4["transmission_fraction_horizon"] < fc["transmission_fraction_horizon"]
+        and f4["transmission_fraction"] < fc["transmission_fraction"],
         shows=[("schedule", "paper-fig4"), ("intermittent-vs-continuous",)])
     figures = figures or {}
     for c in claims:
