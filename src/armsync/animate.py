@@ -27,7 +27,7 @@ from matplotlib.lines import Line2D
 from armsync.errors import ArmsyncError, SimulationError
 from armsync.io import atomic_write
 from armsync.plots import blank_figure, mark_stop, shade_work
-from armsync.plots_arms import agent_arms, agent_color, axis_limits, equal_box, stick_points
+from armsync.plots_arms import agent_arms, agent_color, space_axes, stick_points
 from armsync.plots_run import as_result
 from armsync.result import Result
 from armsync.robots import PlanarArm
@@ -165,14 +165,7 @@ class _Scene:
         line = self.line = fig.add_subplot(grid[1])
         everything = np.concatenate([self.xd, self.x.reshape(-1, dim),
                                      self.sticks.reshape(-1, dim)])
-        if dim == 3:
-            equal_box(ax, everything)
-            ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
-        else:
-            lo, hi = axis_limits(everything)
-            ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal",
-                   xlabel="x [m]", ylabel="y [m]")
-            ax.grid(True, alpha=0.3)
+        space_axes(ax, everything, dim)
         empty = np.zeros(0)
         ax.plot(*self.xd.T, color="k", ls="--", lw=1.0, alpha=0.35)
         self.target, = ax.plot(*[empty] * dim, "*", color="k", ms=14, mec="w", mew=0.6,

@@ -281,7 +281,7 @@ def plot_paths(result: Result, path=None, *, title=None, labels=None):
     agent's last point if the run stopped (Figure 3's plane). For many agents
     :func:`armsync.plots_paths.plot_task_paths` draws small multiples. The Figure, or the
     path written."""
-    result._need_trajectory("plot_paths")
+    result.need_trajectory("plot_paths")
     if result.x.shape[-1] < 2:
         raise ValueError(f"plot_paths needs m >= 2 task coordinates, got m = {result.x.shape[-1]}.")
     fig, (ax,) = new_figure(figsize=(7.2, 5.4))

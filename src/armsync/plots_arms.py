@@ -17,7 +17,6 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from armsync.errors import SimulationError
 from armsync.plots import (
     agent_color,
     agent_labels,
@@ -45,7 +44,7 @@ def plot_paths_3d(result: Result, path=None, *, title=None, labels=None):
     equal aspect; beside them the three coordinates x_i,k(t) against x_d,k(t) over time, work
     time shaded, up to where the run ended. For a 3-D task (m = 3) or the position part
     (first 3 coordinates) of a 6-D pose task."""
-    _need_trajectory(result, "plot_paths_3d")
+    result.need_trajectory("plot_paths_3d")
     m = result.x.shape[-1]
     if m not in (3, 6):
         raise ValueError(
@@ -112,7 +111,7 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
     in 3-D; planar arms (PlanarArm, or a task with m = 2) in the plane, from the base at the
     origin for a PlanarArm. ``times`` [s] snap to the nearest saved instants (default: 4
     spread evenly over the saved times, the first and the last included)."""
-    _need_trajectory(result, "plot_arm_snapshots")
+    result.need_trajectory("plot_arm_snapshots")
     n_agents, n_dof = result.n_agents, result.q.shape[-1]
     agents = agent_arms(arms, n_agents)
     for i, arm in enumerate(agents):
@@ -144,14 +143,7 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
         ax.plot(*xd[j, :, None], "*", color="k", ms=13, mec="w", mew=0.6, zorder=5)
         phase = "work time" if result.work[j] else "rest time"
         ax.set_title(f"t = {result.t[j]:.6g} s ({phase})", fontsize="medium")
-        if dim == 3:
-            equal_box(ax, everything)
-            ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
-        else:
-            lo, hi = axis_limits(everything)
-            ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal",
-                   xlabel="x [m]", ylabel="y [m]")
-            ax.grid(True, alpha=0.3)
+        space_axes(ax, everything, dim)
 
     handles = [Line2D([], [], color=agent_color(i), lw=2, marker="o", ms=3.5, label=n)
                for i, n in enumerate(names)]
@@ -165,10 +157,17 @@ def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=Non
 
 
 # --- helpers ----------------------------------------------------------------------------
-def _need_trajectory(result: Result, what: str) -> None:
-    if not result.has_trajectory:
-        raise SimulationError(f"{what} needs the trajectory; this run saved metrics only "
-                              "(save = \"metrics\"); rerun with save = \"trajectory\"")
+def space_axes(ax, points: np.ndarray, dim: int) -> None:
+    """Limits and labels of a workspace axes holding ``points`` (K, dim): an equal 3-D box,
+    or equal-aspect planar limits with a grid."""
+    if dim == 3:
+        equal_box(ax, points)
+        ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
+    else:
+        lo, hi = axis_limits(points)
+        ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal",
+               xlabel="x [m]", ylabel="y [m]")
+        ax.grid(True, alpha=0.3)
 
 
 def agent_arms(arms, n: int) -> list:

@@ -40,7 +40,7 @@ def plot_task_paths(result: Result, path=None, *, title=None, labels=None,
     run ended); one panel per agent when ``small_multiples`` (default: more than
     SHARED_PLANE_AGENTS agents). A 3-D task (m = 3, or a 6-D pose) is drawn by
     :func:`armsync.plots_arms.plot_paths_3d`. The Figure, or the path written."""
-    result._need_trajectory("plot_task_paths")
+    result.need_trajectory("plot_task_paths")
     m = result.x.shape[-1]
     if m in (3, 6):
         from armsync.plots_arms import plot_paths_3d

@@ -108,7 +108,7 @@ def plot_torques(result: Result, path=None, *, title=None, labels=None, pinned=N
     an agent that is not pinned) leave gaps. Only pinned agents (``pinned``, default
     ``metadata["pinned"]``) are drawn in the top panel when they are known. The Figure,
     or the path written."""
-    result._need_trajectory("plot_torques")
+    result.need_trajectory("plot_torques")
     names = agent_labels(result, labels)
     pinned = pinned_of(result, pinned)
     fig, (ax_u, ax_c) = new_figure(2, 1, figsize=(8.6, 6.0), sharex=True)
@@ -140,7 +140,7 @@ def plot_joints(result: Result, path=None, *, title=None, labels=None):
     """The ``joints`` figure: joint angles q_{i,k}(t) [rad], one panel per joint k, one
     curve per agent; work time shaded for an intermittent law, the stop marked. The Figure,
     or the path written."""
-    result._need_trajectory("plot_joints")
+    result.need_trajectory("plot_joints")
     names = agent_labels(result, labels)
     n_dof = result.q.shape[-1]
     fig, axes = new_figure(n_dof, 1, figsize=(8.6, 1.2 + PANEL_HEIGHT * n_dof), sharex=True)

@@ -117,7 +117,7 @@ class Result:
     def n_agents(self) -> int:
         return self.manipulability.shape[1]
 
-    def _need_trajectory(self, what: str):
+    def need_trajectory(self, what: str):
         if self.x is None:
             from armsync.errors import SimulationError
 
@@ -220,7 +220,7 @@ class Result:
         wide, one row per saved instant."""
         from armsync.result_io import result_dataframe
 
-        self._need_trajectory("to_dataframe")
+        self.need_trajectory("to_dataframe")
         return result_dataframe(self, wide=wide)
 
     def save_csv(self, path, wide: bool = False) -> Path:
