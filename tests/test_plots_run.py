@@ -241,6 +241,23 @@ def test_schedule_and_traffic(stopped, net):
         plots_run.draw(silent, "traffic")
 
 
+def test_streamed_channels_of_law_9_stream_in_work_time_up_to_the_stop(stopped):
+    # paper-fig4 streams every channel in work time: [0, 0.6] and [1.15, stop] before its
+    # singular stop at ~1.1669 s. Bars and counts follow those intervals, not one block.
+    raster, cumulative = plots_run.draw(stopped, "traffic").axes
+    end = stopped.t[-1]
+    for bars in raster.collections:
+        spans = sorted((p.vertices[:, 0].min(), p.vertices[:, 0].max())
+                       for p in bars.get_paths())
+        np.testing.assert_allclose(spans, [(0.0, 0.6), (1.15, end)], atol=1e-12)
+    rate, work = stopped.communication.rate, 0.6 + (end - 1.15)
+    counts = [line for line in cumulative.get_lines()
+              if not line.get_label().startswith("stopped")]
+    assert len(counts) == len(stopped.communication.channels)  # leader and neighbour
+    finals = [line.get_ydata()[-1] for line in counts]
+    assert finals == pytest.approx([rate * work] * len(counts), rel=1e-12)
+
+
 def test_write_figures_formats_and_choices(finished, tmp_path):
     silent = dataclasses.replace(finished, communication=None)
     written = plots_run.write_figures(silent, tmp_path / "all", formats="png", bound=BOUND)

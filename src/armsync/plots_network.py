@@ -105,15 +105,20 @@ def plot_graph(result: Result, path=None, *, title=None, labels=None, edges=None
 
 
 def work_intervals_of(result: Result) -> np.ndarray:
-    """(K, 2) work intervals [s] up to the end of the run: the schedule's own (from
-    ``metadata["schedule"]``) when the summary lists them all, else the runs of
-    ``result.work`` on the saved grid (each ends at the first saved instant of rest)."""
+    """(K, 2) work intervals [s] up to the end of the run: the schedule's own, exact
+    (``metadata["work_intervals"]``, or the schedule summary when it lists them all), else
+    the runs of ``result.work`` on the saved grid (each ends at the first saved instant of
+    rest)."""
     end = float(result.t[-1])
-    summary = (result.metadata or {}).get("schedule") or {}
-    listed = summary.get("first_intervals")
-    if listed is not None and summary.get("n_work_intervals") == len(listed):
+    meta = result.metadata or {}
+    summary = meta.get("schedule") or {}
+    listed = meta.get("work_intervals")
+    if listed is None and summary.get("n_work_intervals") == len(summary.get("first_intervals")
+                                                                  or ()):
+        listed = summary["first_intervals"]
+    if listed is not None:
         iv = np.asarray(listed, dtype=float).reshape(-1, 2)
-        iv = iv[iv[:, 0] <= end]
+        iv = iv[iv[:, 0] < end]
         return np.column_stack([iv[:, 0], np.minimum(iv[:, 1], end)])
     w = np.asarray(result.work, dtype=bool)
     steps = np.diff(np.concatenate([[0], w.astype(np.int8), [0]]))
@@ -182,10 +187,14 @@ def plot_traffic(result: Result, path=None, *, title=None, labels=None):
     work_time = float(np.sum(work_iv[:, 1] - work_iv[:, 0]))
     run_time = float(t[-1] - t[0])
     listed = np.bincount(channel, minlength=len(channels))
-    unlisted = np.clip(np.asarray(log.sent, dtype=float) - listed, 0.0, 1.0)
-    # Work time elapsed at each saved instant: streamed channels of law (9) add rate x it.
-    w = np.asarray(result.work, dtype=float)
-    work_until = np.concatenate([[0.0], np.cumsum(np.diff(t) * 0.5 * (w[1:] + w[:-1]))])
+    # Message 0 of each message channel, sent at t0: counted by the log, not listed (a
+    # streamed channel's count is rate x seconds, nothing unlisted).
+    unlisted = np.where(streamed > 0, 0.0,
+                        np.clip(np.asarray(log.sent, dtype=float) - listed, 0.0, 1.0))
+    # Work time elapsed at each saved instant (exact, from the intervals): streamed channels
+    # of law (9) add rate x it.
+    work_until = np.clip(t[:, None] - work_iv[None, :, 0], 0.0,
+                         (work_iv[:, 1] - work_iv[:, 0])[None, :]).sum(axis=1)
 
     height = 2.4 + 0.22 * len(channels)
     fig, (ax_r, ax_c) = new_figure(2, 1, figsize=(9.2, height + 3.2), sharex=True,

@@ -145,7 +145,8 @@ def format_differences(report: dict) -> str:
     for d in report["differences"]:
         cells = [d["label"], d["unit"]]
         for k, (v, ratio) in enumerate(zip(d["values"], d["over_first"])):
-            cells.append(_num(v) if k == 0 else f"{_num(v)} ({_num(ratio)}x)")
+            ratio_text = "" if ratio is None or not math.isfinite(ratio) else f" ({ratio:.4g}x)"
+            cells.append(_num(v) if k == 0 else _num(v) + ratio_text)
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(f"T0 = {report['settle_time']:g} s for every run"
