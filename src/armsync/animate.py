@@ -197,7 +197,9 @@ class _Scene:
             line.axvline(p["t"], ymin=0.0, ymax=0.18, color="darkorange", lw=1.5)
         mark_stop(line, result)
         self.cursor = line.axvline(t[0], color="k", lw=1.0)
-        line.set(xlim=(result.t_span[0], max(result.t_span[1], t[-1])), xlabel="t [s]",
+        # The time line ends where the run ended (a stop at 1.17 s of a 10 s horizon is
+        # not drawn 88 % empty), as every figure's time axis does.
+        line.set(xlim=(t[0], t[-1] if t[-1] > t[0] else result.t_span[1]), xlabel="t [s]",
                  ylabel=r"$\|x_i - x_d\|$ [m]")
         line.grid(True, alpha=0.3)
 
