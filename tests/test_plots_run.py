@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch
 from matplotlib.text import Text
 
-from armsync import plots_run
+from armsync import plots, plots_run
 from armsync.scenario import load_scenario, run_scenario
 
 BOUND = 0.03
@@ -286,3 +286,13 @@ def test_write_figures_formats_and_choices(finished, tmp_path):
     assert path == tmp_path / "joints.pdf" and path.read_bytes()[:4] == b"%PDF"
     with pytest.raises(ValueError, match="unknown option"):
         plots_run.draw(finished, "joints", bound=BOUND)
+
+
+def test_every_figure_function_takes_the_path_of_a_saved_run(stopped, tmp_path):
+    folder = tmp_path / "run"
+    stopped.save_netcdf(folder / "result.nc")
+    for what, plot in plots_run.FIGURES.items():
+        if plots_run.why_not(stopped, what) is None:
+            assert isinstance(plot(folder), Figure), what
+            assert isinstance(plot(folder / "result.nc"), Figure), what
+    assert isinstance(plots.plot_errors(folder, log=True), Figure)

@@ -26,9 +26,8 @@ from matplotlib.lines import Line2D
 
 from armsync.errors import ArmsyncError, SimulationError
 from armsync.io import atomic_write
-from armsync.plots import blank_figure, mark_stop, shade_work
+from armsync.plots import as_result, blank_figure, mark_stop, shade_work
 from armsync.plots_arms import agent_arms, agent_color, space_axes, stick_points
-from armsync.plots_run import as_result
 from armsync.result import Result
 from armsync.robots import PlanarArm
 from armsync.validate import is_integral, real

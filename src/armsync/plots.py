@@ -8,7 +8,8 @@ names them all.
 Every function draws on its own ``matplotlib.figure.Figure`` with the Agg canvas (no pyplot
 state). With ``path=None`` (the default) it returns the Figure (it shows in a notebook);
 with a path it writes the file atomically in the format of the suffix (PNG, PDF or SVG) and
-returns the path. The helpers below the constants are public for the other figure modules.
+returns the path. Every function of one run takes a :class:`Result` or the path of a saved
+run (a run folder or its result.nc, read by :func:`armsync.result_io.load_result`). The helpers below the constants are public for the other figure modules.
 
 Common rules: the time axis ends where the run ended (``result.t[-1]``); a title is one
 line (the run's label, and where and why it stopped); legends sit outside the data, right
@@ -17,6 +18,7 @@ of the axes; agents are "agent 1", "agent 2"... and keep colour ``C{i-1}`` in ev
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -40,6 +42,25 @@ STOP_STYLE = dict(color="red", lw=1.2, ls="--")
 BOUND_STYLE = dict(color="k", lw=1.3, ls=":")
 SETTLE_STYLE = dict(color="0.35", lw=1.0, ls="-.")
 DESIRED_STYLE = dict(color="k", ls="--", lw=2.2)
+
+
+def as_result(result_or_path) -> Result:
+    """A Result as it is, or the run saved at a path (a run folder or its result.nc)."""
+    if isinstance(result_or_path, Result):
+        return result_or_path
+    from armsync.result_io import load_result
+
+    return load_result(result_or_path)
+
+
+def of_a_run(plot):
+    """``plot(result, ...)`` that also takes the path of a saved run in place of the Result."""
+
+    @functools.wraps(plot)
+    def plot_run(result_or_path, *args, **kwargs):
+        return plot(as_result(result_or_path), *args, **kwargs)
+
+    return plot_run
 
 
 def blank_figure(figsize=(6.4, 4.8)) -> Figure:
@@ -247,6 +268,7 @@ def draw_errors(ax, result: Result, *, log: bool, labels=None, bound=None, bound
     return handles + [h for h in extra if h is not None]
 
 
+@of_a_run
 def plot_errors(result: Result, path=None, *, title=None, log=False, labels=None, bound=None,
                 bound_label=None, settle_time=None):
     """||x_i(t) - x_d(t)|| of each agent over time on one axis (Figures 4 and 5): work time
@@ -259,6 +281,7 @@ def plot_errors(result: Result, path=None, *, title=None, log=False, labels=None
     return save_figure(fig, path)
 
 
+@of_a_run
 def plot_error_panels(result: Result, path=None, *, title=None, labels=None, bound=None,
                       bound_label=None, settle_time=None):
     """The ``errors`` figure: tracking errors ||x_i(t) - x_d(t)|| on a linear (left) and a
@@ -275,6 +298,7 @@ def plot_error_panels(result: Result, path=None, *, title=None, labels=None, bou
     return save_figure(fig, path)
 
 
+@of_a_run
 def plot_paths(result: Result, path=None, *, title=None, labels=None):
     """Task-space paths (coordinates 1 and 2) of every agent and the desired path x_d
     (thick dashed black) on one axes, starts as circles, ends as squares, a red 'x' at each
@@ -402,6 +426,7 @@ def plot_compare(items, path=None, *, settle_time: float):
     return save_figure(fig, path)
 
 
+@of_a_run
 def plot_messages(result: Result, path=None, *, title=None, bin_s: float = 0.1):
     """Per-agent errors (log) with the send instants of the leader's and the neighbours'
     messages marked below the curves, and the traffic over time (messages per second per

@@ -22,6 +22,7 @@ from armsync.plots import (
     agent_labels,
     blank_figure,
     mark_stop,
+    of_a_run,
     save_figure,
     set_title,
     shade_intermittent,
@@ -38,6 +39,7 @@ MARGIN, MIN_SPAN = 0.04, 0.08
 TICKS = 6  # tick intervals on the longest side of a 3-D box
 
 
+@of_a_run
 def plot_paths_3d(result: Result, path=None, *, title=None, labels=None):
     """End-effector paths of every agent in 3-D beside x_d (thick dashed black), starts as
     circles, ends as squares (a red 'x' at each agent's last point if the run stopped early),
@@ -101,6 +103,7 @@ def plot_paths_3d(result: Result, path=None, *, title=None, labels=None):
     return fig if path is None else save_figure(fig, path)
 
 
+@of_a_run
 def plot_arm_snapshots(result: Result, arms, path=None, *, times=None, title=None,
                        labels=None):
     """Stick figures of every arm (base, joints as dots, tool point as a diamond) at chosen

@@ -19,6 +19,7 @@ from armsync.plots import (
     is_intermittent,
     mark_stop,
     new_figure,
+    of_a_run,
     outside_legend,
     save_figure,
     set_title,
@@ -51,6 +52,7 @@ def edges_of(result: Result, edges) -> list[tuple[int, int]]:
     return pairs
 
 
+@of_a_run
 def plot_graph(result: Result, path=None, *, title=None, labels=None, edges=None,
                pinned=None):
     """The ``graph`` figure: the communication digraph (networkx). Agents 1..N (or
@@ -128,6 +130,7 @@ def work_intervals_of(result: Result) -> np.ndarray:
                     dtype=float).reshape(-1, 2)
 
 
+@of_a_run
 def plot_schedule(result: Result, path=None, *, title=None, labels=None):
     """The ``schedule`` figure: the work/rest timeline (work time as bars: law (9) applies
     its torques and x_d streams then) and, below, the law's own events
@@ -164,6 +167,7 @@ def schedule_applies(result: Result) -> bool:
     return is_intermittent(result) or np.asarray(result.law_events).size > 0
 
 
+@of_a_run
 def plot_traffic(result: Result, path=None, *, title=None, labels=None):
     """The ``traffic`` figure, for a run with a communication log: top, an event raster
     (one row per channel, a tick per message sent, a red 'x' per message lost, a bar where

@@ -17,6 +17,7 @@ from armsync.plots import (
     agent_labels,
     blank_figure,
     mark_stop,
+    of_a_run,
     outside_legend,
     path_markers,
     save_figure,
@@ -32,6 +33,7 @@ MULTIPLE_COLUMNS = 3
 MARGIN = 0.06  # share of the range added around the small multiples' common limits
 
 
+@of_a_run
 def plot_task_paths(result: Result, path=None, *, title=None, labels=None,
                     small_multiples: bool | None = None):
     """Left: x_i,k(t) of every agent against x_d,k(t) (dashed black), one panel per task

@@ -25,6 +25,7 @@ import inspect
 from pathlib import Path
 
 from armsync import plots, plots_network, plots_paths, plots_signals
+from armsync.plots import as_result
 from armsync.result import Result
 
 FIGURES = {
@@ -37,15 +38,6 @@ FIGURES = {
     "schedule": plots_network.plot_schedule,
     "traffic": plots_network.plot_traffic,
 }
-
-
-def as_result(result_or_path) -> Result:
-    """A Result as it is, or the run saved at a path (a run folder or its result.nc)."""
-    if isinstance(result_or_path, Result):
-        return result_or_path
-    from armsync.result_io import load_result
-
-    return load_result(result_or_path)
 
 
 def why_not(result: Result, what: str, **options) -> str | None:

@@ -20,6 +20,7 @@ from armsync.plots import (
     log_axis,
     mark_stop,
     new_figure,
+    of_a_run,
     outside_legend,
     save_figure,
     set_title,
@@ -53,6 +54,7 @@ def pinned_of(result: Result, pinned) -> list[int]:
     return pinned
 
 
+@of_a_run
 def plot_manipulability(result: Result, path=None, *, title=None, labels=None,
                         threshold=None):
     """The ``manipulability`` figure: |det J_i(q_i)| of each agent over time (log axis;
@@ -96,6 +98,7 @@ def plot_manipulability(result: Result, path=None, *, title=None, labels=None,
     return save_figure(fig, path)
 
 
+@of_a_run
 def plot_torques(result: Result, path=None, *, title=None, labels=None, pinned=None):
     """The ``torques`` figure: the norm per agent of the pinning torque ||u_i(t)|| (top) and
     of the coupling torque (bottom), log axes [N m].
@@ -136,6 +139,7 @@ def plot_torques(result: Result, path=None, *, title=None, labels=None, pinned=N
     return save_figure(fig, path)
 
 
+@of_a_run
 def plot_joints(result: Result, path=None, *, title=None, labels=None):
     """The ``joints`` figure: joint angles q_{i,k}(t) [rad], one panel per joint k, one
     curve per agent; work time shaded for an intermittent law, the stop marked. The Figure,
