@@ -25,7 +25,7 @@ def add_commands(sub) -> None:
         func=_cmd_run, examples="""
 armsync run paper-fig4 --out out/fig4 --csv        # stops singular at 1.167 s: exit 1
 armsync run paper-fig5 --out out/fig5 --inverse damped
-armsync run my.toml --out out/mine --wide-csv --mat --figures
+armsync run examples/my-network.toml --out out/mine --wide-csv --mat --figures
 armsync run paper-continuous --out out/big --save metrics""")
     run.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
     run.add_argument("--out", required=True, help="output folder")
