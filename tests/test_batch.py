@@ -146,7 +146,7 @@ def test_sweep_writes_parquet_and_resumes(tmp_path):
     sc = short("paper-fig4", t1=0.2, inverse="damped")
     varies = [parse_vary("control.k=200,335"), parse_vary("agents[2].q0[1]=perturb(0.01)")]
     out = tmp_path / "sweep"
-    s1 = run_sweep(sc, varies, out, runs=2, chunk_size=2, progress=False)
+    s1 = run_sweep(sc, varies, out, runs=2, chunk_size=2, workers=1, progress=False)
     table = pd.read_parquet(out / "runs.parquet")
     assert len(table) == 4 and s1["n_chunks"] == 2
     assert set(table["status"]) == {"ok"}
@@ -154,22 +154,24 @@ def test_sweep_writes_parquet_and_resumes(tmp_path):
             "num_steps", "control_effort"} <= set(table.columns)
     # interrupted: one chunk lost; the rerun computes only that one, with the same rows
     (out / "chunks" / "chunk-00001.parquet").unlink()
-    s2 = run_sweep(sc, varies, out, runs=2, chunk_size=2, progress=False)
+    s2 = run_sweep(sc, varies, out, runs=2, chunk_size=2, workers=1, progress=False)
     assert s2["chunks_run"] == 1
     again = pd.read_parquet(out / "runs.parquet")
     pd.testing.assert_frame_equal(table.drop(columns=["compile_s", "chunk_run_s"]),
                                   again.drop(columns=["compile_s", "chunk_run_s"]))
     with pytest.raises(ScenarioError, match="holds a different sweep"):
-        run_sweep(sc, [parse_vary("control.k=1,2")], out, progress=False)
+        run_sweep(sc, [parse_vary("control.k=1,2")], out, workers=1, progress=False)
 
 
+@pytest.mark.slow  # a LocalCluster of 2 workers, each compiling: ~16-20 s on 2 cores
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="needs CPU affinity (Linux)")
 def test_sweep_workers_are_pinned_one_core_each_and_agree_with_one_process(tmp_path):
     sc = short("paper-fig4", t1=0.1, inverse="damped")
     varies = [parse_vary("control.k=200,335,300,250")]
-    one = run_sweep(sc, varies, tmp_path / "one", chunk_size=2, progress=False)
-    two = run_sweep(sc, varies, tmp_path / "two", chunk_size=2, workers=2, progress=False)
-    assert two["chunks_run"] == 2
+    one = run_sweep(sc, varies, tmp_path / "one", chunk_size=2, workers=1, progress=False)
+    # The default chunk (256 runs) would hold all 4: the layout gives each worker a chunk.
+    two = run_sweep(sc, varies, tmp_path / "two", workers=2, progress=False)
+    assert two["chunks_run"] == two["n_chunks"] == 2 and two["chunk_size"] == 2
     assert all(len(c) == 1 for c in two["worker_cores"])
     assert one["worker_cores"] == [sorted(os.sched_getaffinity(0))] * 2  # in process: not pinned
     a, b = (pd.read_parquet(tmp_path / d / "runs.parquet").drop(columns=["compile_s",

@@ -95,7 +95,7 @@ def csv_run(files, tmp_path_factory):
 def test_run_writes_netcdf_csv_and_metrics(csv_run):
     code, stdout, out = csv_run
     assert code == EXIT_OK, stdout
-    assert sorted(os.listdir(out)) == ["metrics.json", "result.csv", "result.nc"]
+    assert sorted(os.listdir(out)) == ["manifest.json", "metrics.json", "result.csv", "result.nc"]
     m = read_metrics(out)
     assert m["status"] == "ok"
     assert m["scenario"] == "short-fig4" and m["inverse"] == "exact"
@@ -139,7 +139,7 @@ def test_run_damped_inverse_and_settle_time_override(files, tmp_path):
     assert "damped inverse" in stdout
     m = read_metrics(out)
     assert (m["status"], m["inverse"], m["settle_time"]) == ("ok", "damped", 2.0)
-    assert sorted(os.listdir(out)) == ["metrics.json", "result.nc"]  # no --csv
+    assert sorted(os.listdir(out)) == ["manifest.json", "metrics.json", "result.nc"]  # no --csv
     with xr.open_dataset(out / "result.nc") as ds:
         assert json.loads(ds.attrs["metadata"])["inverse"] == "damped"
 
@@ -148,7 +148,7 @@ def test_run_that_stops_singular_exits_1_and_keeps_its_outputs(tmp_path):
     out = tmp_path / "fig4"
     code, stdout, _ = call("run", "paper-fig4", "--out", out, "--quiet")
     assert code == EXIT_RUN_STOPPED, stdout
-    assert sorted(os.listdir(out)) == ["metrics.json", "result.nc"]
+    assert sorted(os.listdir(out)) == ["manifest.json", "metrics.json", "result.nc"]
     m = read_metrics(out)
     assert m["status"] == "singular" and m["status_agent"] == SINGULAR_AGENT
     assert m["status_t"] == pytest.approx(SINGULAR_T, abs=SINGULAR_T_ATOL)

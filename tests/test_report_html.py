@@ -91,7 +91,7 @@ def sweep_folder(tmp_path_factory):
     """A sweep folder of two 0.2 s runs of paper-fig4 (lambda = 20 and 60)."""
     out = tmp_path_factory.mktemp("sweep")
     run_sweep(short_scenario(0.2, 0.1), [parse_vary("control.lambda=[20, 60]")], out,
-              progress=False, log=lambda *_: None)
+              workers=1, progress=False, log=lambda *_: None)
     return out
 
 

@@ -42,7 +42,7 @@ def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep") / "net"
     varies = [parse_vary("control.leader.threshold=0.002,0.02"),
               parse_vary("agents.q0=perturb(0.01)")]
-    summary = run_sweep(scenario(), varies, out, runs=2, chunk_size=2, progress=False)
+    summary = run_sweep(scenario(), varies, out, runs=2, chunk_size=2, workers=1, progress=False)
     return out, varies, summary, pd.read_parquet(out / "runs.parquet")
 
 
@@ -83,18 +83,22 @@ def test_a_resumed_sweep_keeps_its_columns(sweep):
     out, varies, _, table = sweep
     sc = scenario()
     (out / "chunks" / "chunk-00001.parquet").unlink()
-    again = run_sweep(sc, varies, out, runs=2, chunk_size=2, progress=False)
+    again = run_sweep(sc, varies, out, runs=2, chunk_size=2, workers=1, progress=False)
     assert again["chunks_run"] == 1
     resumed = pd.read_parquet(out / "runs.parquet")
     timing = ["compile_s", "chunk_run_s"]
     pd.testing.assert_frame_equal(table.drop(columns=timing), resumed.drop(columns=timing))
-    # A folder begun before traffic was recorded: its new chunks keep the old columns.
+    # A chunk rewritten behind the sweep's back (here without its traffic columns) no longer
+    # matches its record in sweep.json: it is rerun, and the table keeps one schema.
     first = out / "chunks" / "chunk-00000.parquet"
     pd.read_parquet(first).drop(columns=list(TRAFFIC_COLUMNS)).to_parquet(first, index=False)
-    (out / "chunks" / "chunk-00001.parquet").unlink()
-    run_sweep(sc, varies, out, runs=2, chunk_size=2, progress=False)
-    old = pd.read_parquet(out / "runs.parquet")
-    assert list(old.columns) == [c for c in table.columns if c not in TRAFFIC_COLUMNS]
+    lines = []
+    again = run_sweep(sc, varies, out, runs=2, chunk_size=2, workers=1, progress=False,
+                      log=lines.append)
+    assert again["chunks_run"] == 1
+    assert any("chunk-00000" in line and "schema" in line for line in lines), lines
+    rerun = pd.read_parquet(out / "runs.parquet")
+    pd.testing.assert_frame_equal(table.drop(columns=timing), rerun.drop(columns=timing))
 
 
 def test_laws_without_a_log_add_no_columns():

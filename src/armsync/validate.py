@@ -14,8 +14,9 @@ import numpy as np
 
 from armsync.errors import ArmsyncError
 
-__all__ = ["FAILED", "Problems", "is_integral", "is_real", "no_unknown", "raise_listing",
-           "real", "required", "shown", "unknown_keys", "vector"]
+__all__ = ["FAILED", "Problems", "bounded_count", "is_integral", "is_real", "no_unknown",
+           "raise_listing", "range_length", "real", "required", "shown", "unknown_keys",
+           "vector"]
 
 # How close a misspelt key must be to an allowed one for "did you mean" (difflib's ratio:
 # 0.6 is its default; "lamda" -> "lambda" scores 0.91, "colour" -> "solver" 0.5).
@@ -149,3 +150,28 @@ def required(table: Mapping, keys, field: str, *, error: type[Exception] = Value
     for key in keys:
         if key not in table:
             raise error(f"{field}.{key}: missing; it is required")
+
+
+def range_length(start: float, stop: float, step: float) -> float:
+    """How many values ``numpy.arange(start, stop, step)`` would hold, computed without
+    making them: ceil((stop - start) / step), at least 0; ``math.inf`` when that is not
+    finite (an infinite bound, a step of 0). Check it (:func:`bounded_count`) before
+    allocating: ``range(0, 1e12, 1)`` asks for 7.3 TiB."""
+    if step == 0:
+        return math.inf
+    span = (stop - start) / step
+    if not math.isfinite(span):
+        return math.inf
+    return float(max(0, math.ceil(span)))
+
+
+def bounded_count(count: float, field: str, *, limit: int,
+                  error: type[Exception] = ValueError, what: str = "values",
+                  hint: str = "") -> int:
+    """``count`` as an int, refused above ``limit`` (or not finite) with a message naming
+    ``field``, the count and the limit; ``hint`` (e.g. "use a larger STEP") ends it."""
+    if not (math.isfinite(count) and count <= limit):
+        shown_count = "infinitely many" if not math.isfinite(count) else f"{count:,.0f}"
+        tail = f"; {hint}" if hint else ""
+        raise error(f"{field}: {shown_count} {what}; expected at most {limit:,}{tail}")
+    return int(count)

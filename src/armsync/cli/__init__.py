@@ -9,15 +9,20 @@ their help and examples; this one assembles them and maps errors to exit codes.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 
 from armsync.cli import inspect, simulate
-from armsync.cli.common import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_STOPPED
+from armsync.cli.common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_OK,
+                                EXIT_RUN_STOPPED, EXIT_TERMINATED, Terminated,
+                                stop_on_signals)
 from armsync.cli.simulate import write_run_figures
 from armsync.config import ensure_configured
 from armsync.errors import ArmsyncError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_OK", "EXIT_RUN_STOPPED", "main", "write_run_figures"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_INTERRUPTED", "EXIT_OK",
+           "EXIT_RUN_STOPPED", "EXIT_TERMINATED", "main", "write_run_figures"]
 
 EPILOG = """\
 SCENARIO is a TOML file or a built-in name (`armsync list`); RUN is a folder written by
@@ -28,7 +33,13 @@ exit codes:
   1  a run stopped early with a status (singular, diverged, desired, stalled, max_steps):
      everything up to the stop is still written; `armsync run paper-fig4` is one, so a
      `set -e` script should allow it (`armsync run paper-fig4 --out out/f4 || [ $? = 1 ]`)
-  2  bad input (the message names the field, the value and what was expected)
+  2  bad input (the message names the field, the value and what was expected); an
+     output path (--out) is checked before anything is simulated
+  130, 143  interrupted by SIGINT (Ctrl-C) or SIGTERM: the command stopped at once, left
+     no half-written file or folder (a run's previous --out folder stays whole) and said
+     so in one line
+  141  stdout was closed early by its reader (`armsync show paper-fig4 | head`): the
+     rest of the output is dropped quietly, as a program ended by SIGPIPE would
 
 `armsync COMMAND --help` shows each command's options and examples.
 """
@@ -39,10 +50,40 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     ensure_configured()  # the persistent compilation cache (armsync.config)
     try:
-        return args.func(args)
+        with stop_on_signals() as received:
+            code = args.func(args)
+        if received:  # arrived when its exception could not stop anything: work is whole
+            print(f"armsync: {signal.Signals(received[0]).name} received after the work was "
+                  "complete; its outputs are whole", file=sys.stderr)
+            return EXIT_INTERRUPTED if received[0] == signal.SIGINT else EXIT_TERMINATED
+        return code
     except ArmsyncError as exc:
         print(f"armsync: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("armsync: interrupted (SIGINT): stopped; nothing half-written was left",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print("armsync: terminated (SIGTERM): stopped; nothing half-written was left",
+              file=sys.stderr)
+        return EXIT_TERMINATED
+    except BrokenPipeError:
+        silence_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+def silence_stdout():
+    """Point stdout at /dev/null after its reader went away (the handling the Python docs
+    give for SIGPIPE), so that the interpreter's final flush raises no second
+    BrokenPipeError."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (a test's capture)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
 
 
 def build_parser() -> argparse.ArgumentParser:

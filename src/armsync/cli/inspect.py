@@ -7,7 +7,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from armsync.cli.common import EXIT_OK, add_command
+from armsync.cli.common import (EXIT_OK, add_command, check_out, positive_integer,
+                                positive_number)
 from armsync.errors import ArmsyncError
 
 FORMATS = ("png", "pdf", "svg")
@@ -55,7 +56,7 @@ armsync plot out/net --what traffic,graph --out out/net/pub""")
     plot.add_argument("--format", type=_formats, default=("png", "pdf"), metavar="FORMATS",
                       help="comma-separated: png, pdf, svg (default png,pdf)")
     plot.add_argument("--out", help="folder of the figures (default RUN/figures)")
-    plot.add_argument("--bound", type=float, metavar="M",
+    plot.add_argument("--bound", type=positive_number, metavar="M",
                       help="a claimed error bound [m] to draw on the errors figure")
     plot.add_argument("--settle-time", type=float,
                       help="T0 [s] marked on the errors figure (default the run's)")
@@ -67,7 +68,7 @@ armsync animate out/fig4 --out out/fig4/arms.gif
 armsync animate out/panda --out out/panda/arms.mp4 --fps 30   # MP4 needs ffmpeg""")
     anim.add_argument("run", metavar="RUN", help="a folder written by `armsync run`")
     anim.add_argument("--out", required=True, help="arms.gif (pillow) or arms.mp4 (ffmpeg)")
-    anim.add_argument("--fps", type=int, default=25, help="frames per second (default 25)")
+    anim.add_argument("--fps", type=positive_integer, default=25, help="frames per second (default 25)")
     anim.add_argument("--max-frames", type=int, default=250,
                       help="at most this many frames, sampled evenly from the saved instants "
                            "(default 250)")
@@ -90,6 +91,18 @@ def _names(text: str) -> list[str]:
     return [name.strip() for name in text.split(",") if name.strip()]
 
 
+def _check_figure_names(names: list[str] | None):
+    """plot --what: names of figures (:data:`armsync.plots_run.FIGURES`), checked before
+    the run is read, so that a typo costs nothing."""
+    from armsync.plots_run import FIGURES
+
+    bad = [name for name in names or () if name not in FIGURES]
+    if bad or names == []:
+        raise ArmsyncError(f"plot --what {','.join(names)!r}: unknown figure(s) "
+                           f"{', '.join(bad) or '(none given)'}; expected comma-separated "
+                           f"names among {', '.join(FIGURES)}")
+
+
 def _formats(text: str) -> tuple[str, ...]:
     import argparse
 
@@ -104,14 +117,20 @@ def _cmd_plot(args) -> int:
     from armsync.plots_run import write_figures
     from armsync.result_io import load_result
 
+    _check_figure_names(args.what)
+    out = check_out(args.out or Path(args.run) / "figures")
     result = load_result(args.run)
     options = {}
+    t_span = result.metadata.get("t_span") or (float(result.t[0]), float(result.t[-1]))
+    if args.settle_time is not None and not t_span[0] <= args.settle_time <= t_span[1]:
+        raise ArmsyncError(f"plot --settle-time {args.settle_time:g}: expected a time in the "
+                           f"run's horizon [{t_span[0]:g}, {t_span[1]:g}] s")
     if args.bound is not None:
         options["bound"] = args.bound
     if args.settle_time is not None:
         options["settle_time"] = args.settle_time
     try:
-        written = write_figures(result, args.out or Path(args.run) / "figures", what=args.what,
+        written = write_figures(result, out, what=args.what,
                                 formats=args.format, **options)
     except ValueError as exc:  # a figure that does not apply to this run, named
         raise ArmsyncError(f"plot --what: {exc}") from None
@@ -125,6 +144,7 @@ def _cmd_animate(args) -> int:
     if args.fps <= 0 or args.max_frames < 2:
         raise ArmsyncError(f"animate: --fps {args.fps} and --max-frames {args.max_frames}: "
                            "expected fps > 0 and at least 2 frames")
+    check_out(args.out, kind="file")
     path = animate_run(args.run, args.out, fps=args.fps, max_frames=args.max_frames)
     print(f"wrote {path}")
     return EXIT_OK
@@ -133,6 +153,7 @@ def _cmd_animate(args) -> int:
 def _cmd_report(args) -> int:
     from armsync.report.html import write_report
 
+    check_out(args.out, kind="file")
     path = write_report(args.source, args.out, animation=not args.no_animation)
     print(f"wrote {path}")
     return EXIT_OK

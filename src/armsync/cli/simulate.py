@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 from pathlib import Path
 
-from armsync.cli.common import EXIT_OK, EXIT_RUN_STOPPED, add_command
+from armsync.cli.common import (EXIT_OK, EXIT_RUN_STOPPED, add_command, byte_size, check_out,
+                                finite_number, positive_number, raise_if_signalled)
 from armsync.errors import ArmsyncError
 
 VARY_HELP = ("what to vary: a list (1,2,3), linspace(A,B,N), range(A,B,STEP), uniform(A,B), "
@@ -28,7 +30,9 @@ armsync run paper-fig5 --out out/fig5 --inverse damped
 armsync run examples/my-network.toml --out out/mine --wide-csv --mat --figures
 armsync run paper-continuous --out out/big --save metrics""")
     run.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
-    run.add_argument("--out", required=True, help="output folder")
+    run.add_argument("--out", required=True,
+                     help="output folder, replaced whole by each run (manifest.json lists "
+                          "its files); a new, empty or earlier run folder")
     run.add_argument("--csv", action="store_true", help="also write result.csv (long format: "
                      "one row per instant and agent)")
     run.add_argument("--wide-csv", action="store_true",
@@ -46,6 +50,9 @@ armsync run paper-continuous --out out/big --save metrics""")
     run.add_argument("--figures", action="store_true",
                      help="also write the figures of `armsync plot` into OUT/figures and "
                           "arms.png (the arms at 4 instants)")
+    run.add_argument("--max-output-size", type=byte_size, default=DEFAULT_MAX_OUTPUT,
+                     metavar="SIZE", help="refuse a run whose result.nc is estimated above "
+                                          "this (default 2GB; e.g. 500MB, 10GB)")
 
     rep = add_command(sub, "reproduce", help="reproduce a paper from the built-in scenarios",
                       func=_cmd_reproduce, exits=False, examples="""
@@ -70,9 +77,9 @@ armsync design paper-fig5 --synthesize k --c-max 1000 --k-max 5000 --out out/d5"
                      help="weights of the mix objective (default 1,1)")
     des.add_argument("--uniform-k", action="store_true",
                      help="one k for all pinned agents (the paper's style)")
-    des.add_argument("--rho", type=float, help="rho of (14) the synthesis aims at (default 1)")
-    des.add_argument("--c-max", type=float, help="cap on c (also: smallest pinned sets)")
-    des.add_argument("--k-max", type=float, help="cap on every k_i (also: smallest pinned sets)")
+    des.add_argument("--rho", type=positive_number, help="rho of (14) the synthesis aims at (default 1)")
+    des.add_argument("--c-max", type=positive_number, help="cap on c (also: smallest pinned sets)")
+    des.add_argument("--k-max", type=positive_number, help="cap on every k_i (also: smallest pinned sets)")
     des.add_argument("--no-simulate", action="store_true",
                      help="skip the runs (delta from the ideal motion only; no check of the "
                           "synthesised design)")
@@ -92,7 +99,22 @@ armsync report out/mc --out out/mc/report.html""")
     bat.add_argument("--seed", type=int, default=0, help="seed of the random draws")
     bat.add_argument("--chunk-size", type=int, default=256,
                      help="runs per compiled solve (memory grows with it)")
-    bat.add_argument("--workers", type=int, default=1, help="processes (one per core)")
+    bat.add_argument("--workers", type=int, default=None,
+                     help="Dask workers of a LocalCluster, one single-threaded process per "
+                          "core (default: one per core this process may use); 1 runs the "
+                          "chunks in this process")
+    bat.add_argument("--scheduler", metavar="ADDRESS",
+                     help="run on an existing Dask cluster (e.g. tcp://host:8786) instead of "
+                          "a LocalCluster")
+    bat.add_argument("--max-steps", type=int, metavar="N",
+                     help="per-run step budget: a member that spends it ends max_steps, the "
+                          "others finish (default: the scenario's solver.max_steps)")
+    bat.add_argument("--time-budget", type=float, metavar="SECONDS",
+                     help="per-run time budget of a re-queued straggler, converted to steps "
+                          "from its chunk's measured seconds per step")
+    bat.add_argument("--first-pass-steps", type=int, metavar="N",
+                     help="step budget of every member's first pass; members that spend it "
+                          "are re-queued one by one with the full budget (default 50000)")
     bat.add_argument("--mode", choices=("vmap", "stack"), default="vmap",
                      help="vmap: each run its own steps (default); stack: one block-diagonal "
                           "system")
@@ -127,16 +149,22 @@ armsync exosystem --omega 3 --omega 2 "2*sin(3*t + 1)" "cos(2*t + 6)"
     exo.add_argument("expressions", nargs="+", metavar="EXPR",
                      help="x_d, one expression in t per task coordinate (put -- before "
                           "the first if it starts with -)")
-    exo.add_argument("--omega", type=float, action="append", required=True, metavar="W",
+    exo.add_argument("--omega", type=positive_number, action="append", required=True, metavar="W",
                      help="a frequency [rad/s] of x_d (repeat for each)")
-    exo.add_argument("--t0", type=float, default=0.0, help="the instant of w0 [s] (default 0)")
+    exo.add_argument("--t0", type=finite_number, default=0.0, help="the instant of w0 [s] (default 0)")
+
+
+# --max-output-size's default [bytes]: a result.nc above it is most likely a typo in
+# output.save_dt (1e-7 s wrote 6.1 GB); a long run that needs more says so with the flag.
+DEFAULT_MAX_OUTPUT = 2e9
 
 
 def _cmd_run(args) -> int:
     from armsync.joint_limits import format_joint_limits
-    from armsync.report.run_outputs import format_passages, format_traffic, write_run
+    from armsync.report.run_outputs import format_passages, format_traffic, write_run_folder
     from armsync.scenario import load_scenario, run_scenario
 
+    out = check_out(args.out, replaces=True)
     scenario = load_scenario(args.scenario)
     if args.inverse:
         scenario = scenario.with_inverse(args.inverse)
@@ -152,11 +180,25 @@ def _cmd_run(args) -> int:
     t0, t1 = scenario.t_span
     if not t0 <= settle <= t1:
         raise ArmsyncError(f"--settle-time {settle:g}: expected a time in [{t0:g}, {t1:g}]")
+    _check_output_size(scenario, args.max_output_size)
     print(f"armsync run: {scenario.name} ({scenario.n_agents} agents, {scenario.control.law} "
           f"law, {scenario.control.inverse} inverse, t in [{t0:g}, {t1:g}] s)")
     result = run_scenario(scenario, progress=_want_progress(args, scenario))
-    metrics = write_run(result, args.out, settle_time=settle, csv=args.csv or scenario.csv,
-                        wide_csv=args.wide_csv, mat=args.mat)
+    raise_if_signalled()
+    figures = []
+
+    def finish_folder(folder):
+        """The last files of the temporary folder, before it is swapped in."""
+        if args.figures:  # made in the temporary folder; named by their place in OUT
+            figures.extend(Path(p).relative_to(folder)
+                           for p in write_run_figures(result, scenario, folder, say=False))
+        raise_if_signalled()  # a stop that came while writing: the old folder stays
+
+    replacing = out.exists()
+    metrics = write_run_folder(result, out, settle_time=settle, csv=args.csv or scenario.csv,
+                               wide_csv=args.wide_csv, mat=args.mat,
+                               extra=finish_folder,
+                               log=lambda m: print(m, file=sys.stderr))
     t = result.timings
     print(f"status: {result.status.code} ({result.status.message})")
     print(format_passages(result.passages, metrics["overall"]["passages"]))
@@ -172,9 +214,11 @@ def _cmd_run(args) -> int:
           + _work_share(metrics))
     comm = metrics.get("communication")
     print(format_traffic(None if comm is None else comm["summary"]))
-    print(f"wrote {', '.join(metrics['files'].values())} and metrics.json in {args.out}")
-    if args.figures:
-        write_run_figures(result, scenario, args.out)
+    names = [Path(p).name for p in metrics["files"].values()]
+    print(f"wrote {', '.join(names)}, metrics.json and manifest.json in {out}"
+          + (" (replacing the previous run's folder whole)" if replacing else ""))
+    if figures:
+        print(f"wrote figures {', '.join(str(out / p) for p in figures)}")
     return EXIT_OK if result.status.ok else EXIT_RUN_STOPPED
 
 
@@ -190,10 +234,31 @@ def _work_share(metrics: dict) -> str:
     return text + " (the schedule's; the traffic line counts the messages)"
 
 
-def write_run_figures(result, scenario, out) -> list:
+def _check_output_size(scenario, limit: float):
+    """Refuse, before simulating, a run whose result.nc is estimated above ``limit``."""
+    from armsync.report.run_outputs import estimate_result_bytes, format_bytes
+
+    arm = scenario.arms[0]
+    size = estimate_result_bytes(t_span=scenario.t_span, save_dt=scenario.save_dt,
+                                 n_agents=scenario.n_agents, n_dof=arm.n_dof,
+                                 task_dim=arm.task_dim, save=scenario.save)
+    if size > limit:
+        t0, t1 = scenario.t_span
+        raise ArmsyncError(
+            f"output.save_dt = {scenario.save_dt:g} s: result.nc would be about "
+            f"{format_bytes(size)} ({math.floor((t1 - t0) / scenario.save_dt) + 1:,} saved "
+            f"instants x {scenario.n_agents} agents), above --max-output-size "
+            f"{format_bytes(limit)}; expected a larger output.save_dt, a shorter horizon, "
+            + ("--save metrics (3 values per agent and instant), " if scenario.save ==
+               "trajectory" else "")
+            + "or a larger --max-output-size")
+
+
+def write_run_figures(result, scenario, out, *, say: bool = True) -> list:
     """``run --figures``: every figure of ``armsync plot`` that applies to the run in
-    OUT/figures (PNG), and OUT/arms.png (plot_arm_snapshots); prints what was written, and
-    why arms.png was not for a robot model that cannot be drawn."""
+    OUT/figures (PNG), and OUT/arms.png (plot_arm_snapshots); prints what was written (when
+    ``say``), and why arms.png was not for a robot model that cannot be drawn. Returns the
+    paths written."""
     from armsync.plots_arms import plot_arm_snapshots
     from armsync.plots_run import write_figures
 
@@ -203,7 +268,8 @@ def write_run_figures(result, scenario, out) -> list:
         written.append(plot_arm_snapshots(result, scenario.arms, out / "arms.png"))
     except ValueError as exc:
         print(f"arms.png not written: {exc}", file=sys.stderr)
-    print(f"wrote figures {', '.join(str(p) for p in written)}")
+    if say:
+        print(f"wrote figures {', '.join(str(p) for p in written)}")
     return written
 
 
@@ -223,6 +289,7 @@ def _want_progress(args, scenario) -> bool:
 def _cmd_reproduce(args) -> int:
     from armsync.report.reproduce import reproduce_paper
 
+    check_out(args.out)
     report = reproduce_paper(args.out, progress=args.progress)
     print(f"\nwrote {args.out}/reproduce.md, reproduce.json and {len(report['figures'])} figures")
     return EXIT_OK
@@ -247,11 +314,12 @@ def _cmd_design(args) -> int:
     from armsync.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    out = check_out(args.out or f"out/design-{scenario.name}")
     report = design_scenario(
         scenario, eps=args.eps, synthesize=args.synthesize, weights=args.weights,
         uniform_k=args.uniform_k, rho=args.rho, c_max=args.c_max, k_max=args.k_max,
         simulate=not args.no_simulate, log=lambda m: print(m, file=sys.stderr))
-    files = write_design(report, args.out or f"out/design-{scenario.name}")
+    files = write_design(report, out)
     print(format_design(report))
     print(f"\nwrote {', '.join(files.values())}")
     return EXIT_OK
@@ -261,19 +329,21 @@ def _cmd_batch(args) -> int:
     from armsync.scenario import load_scenario
     from armsync.sweep import parse_vary, run_sweep
 
+    check_out(args.out)
     scenario = load_scenario(args.scenario)
     if args.inverse:
         scenario = scenario.with_inverse(args.inverse)
     if not args.vary:
         raise ArmsyncError("--vary: give at least one FIELD=SPEC")
     varies = [parse_vary(v) for v in args.vary]
+    from armsync.sweep import format_summary
+
     summary = run_sweep(scenario, varies, args.out, runs=args.runs, seed=args.seed,
-                        chunk_size=args.chunk_size, workers=args.workers, mode=args.mode,
+                        chunk_size=args.chunk_size, workers=args.workers,
+                        scheduler=args.scheduler, mode=args.mode, max_steps=args.max_steps,
+                        time_budget=args.time_budget, first_pass_steps=args.first_pass_steps,
                         progress=not args.quiet, log=lambda m: print(m, file=sys.stderr))
-    print(f"armsync batch: {summary['n_runs']} runs of {scenario.name} in "
-          f"{summary['wall_s']:.2f} s ({summary['n_chunks']} chunks, {args.workers} worker(s));"
-          f" compile {sum(summary['compile_s']):.2f} s, solve {sum(summary['run_s']):.2f} s")
-    print("status: " + ", ".join(f"{k} {v}" for k, v in summary["status_counts"].items()))
+    print(format_summary(summary))
     print(f"wrote {summary['files']['table']} and {summary['files']['manifest']}")
     return EXIT_OK
 
@@ -282,6 +352,7 @@ def _cmd_compare(args) -> int:
     from armsync.report.compare import compare_scenarios, format_table
     from armsync.report.compare_runs import compare_runs, format_differences, is_run_folder
 
+    check_out(args.out)
     folders = [is_run_folder(s) for s in args.scenarios]
     if any(folders):
         if not all(folders):

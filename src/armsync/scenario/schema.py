@@ -215,12 +215,26 @@ def with_absolute_paths(data: dict, folder: Path) -> dict:
 
 def scenario_text(source: str | Path) -> tuple[str, str]:
     """The TOML text of a scenario file or built-in, and its name (the file path as given,
-    or the built-in's name). Raises ScenarioError for neither."""
+    or the built-in's name). Raises ScenarioError for neither, for a folder, for a file that
+    cannot be read or is not UTF-8 text (TOML's encoding)."""
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise ScenarioError(f"scenario {str(path)!r} is a folder: expected a TOML file "
+                                "or a built-in name (`armsync list`)")
         if not path.is_file():
             raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-        return path.read_text(), str(path)
+        try:
+            return path.read_bytes().decode("utf-8"), str(path)
+        except UnicodeDecodeError as exc:
+            bad = exc.object[exc.start:exc.end]
+            line = exc.object[:exc.start].count(b"\n") + 1
+            raise ScenarioError(
+                f"scenario file {str(path)!r} is not UTF-8 text (byte {bad.hex(' ')} at line "
+                f"{line}, offset {exc.start}): expected a TOML file saved as UTF-8") from None
+        except OSError as exc:
+            raise ScenarioError(f"scenario file {str(path)!r} cannot be read "
+                                f"({exc.strerror}): expected a readable TOML file") from None
     name = str(source)
     if name in builtin_names():
         return resources.files(BUILTIN_PACKAGE).joinpath(f"{name}.toml").read_text(), name

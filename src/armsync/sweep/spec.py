@@ -36,6 +36,13 @@ import re
 import numpy as np
 
 from armsync.errors import ScenarioError
+from armsync.validate import bounded_count, range_length
+
+# The most values one --vary field may expand to, and the most runs of one sweep: a table
+# of 10^7 rows is ~1 GB of Parquet and days of solves on a workstation; more is a typo
+# (range(0, 1e12, 1)) or a job for several sweeps.
+MAX_VARY_VALUES = 1_000_000
+MAX_RUNS = 10_000_000
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "perturb")
 RANGES = ("linspace", "range")
@@ -73,7 +80,25 @@ class Vary:
     def is_grid(self) -> bool:
         return self.values is not None
 
+    def exact(self) -> dict:
+        """The spec with its values in full (``text`` shows 6 digits): a dict of plain
+        Python values, what a worker rebuilds it from (:meth:`from_exact`) and what a
+        sweep's identity compares."""
+        return dict(field=self.field,
+                    values=None if self.values is None else [float(v) for v in self.values],
+                    distribution=self.distribution,
+                    arguments=[float(a) for a in self.arguments])
+
+    @classmethod
+    def from_exact(cls, spec: dict) -> Vary:
+        """The :class:`Vary` of :meth:`exact`'s dict."""
+        values = spec.get("values")
+        return cls(spec["field"], values=None if values is None else tuple(values),
+                   distribution=spec.get("distribution"),
+                   arguments=tuple(spec.get("arguments") or ()))
+
     def text(self) -> str:
+        """``FIELD=SPEC`` as given, the values to 6 significant digits (for display)."""
         if self.is_grid:
             return f"{self.field}={','.join(f'{v:g}' for v in self.values)}"
         return f"{self.field}={self.distribution}({', '.join(f'{a:g}' for a in self.arguments)})"
@@ -182,9 +207,14 @@ def _range(name, args, text) -> tuple[float, ...]:
     if name == "linspace":
         if len(args) != 3 or args[2] < 1 or args[2] != int(args[2]):
             raise ScenarioError(f"--vary {text!r}: linspace(A, B, N) needs an integer N >= 1")
-        return tuple(np.linspace(args[0], args[1], int(args[2])).tolist())
+        n = bounded_count(args[2], f"--vary {text!r}", limit=MAX_VARY_VALUES,
+                          error=ScenarioError, hint="use a smaller N")
+        return tuple(np.linspace(args[0], args[1], n).tolist())
     if len(args) != 3 or args[2] == 0:
         raise ScenarioError(f"--vary {text!r}: range(A, B, STEP) needs STEP != 0")
+    # Counted before NumPy allocates: range(0, 1e12, 1) would ask for 7.3 TiB.
+    bounded_count(range_length(*args), f"--vary {text!r}", limit=MAX_VARY_VALUES,
+                  error=ScenarioError, hint="use a larger STEP or linspace(A, B, N)")
     values = np.arange(args[0], args[1], args[2])
     if values.size == 0:
         raise ScenarioError(f"--vary {text!r}: the range is empty")
@@ -218,6 +248,9 @@ def grid_points(varies: list[Vary], runs: int) -> list[dict]:
     if dup:
         raise ScenarioError(f"--vary: {sorted(dup)[0]} is given twice")
     grid = [v for v in varies if v.is_grid]
+    size = math.prod(len(v.values) for v in grid) * runs
+    bounded_count(size, "--vary x --runs", limit=MAX_RUNS, error=ScenarioError, what="runs",
+                  hint="vary fewer values, or split the sweep into several --out folders")
     combos = itertools.product(*[v.values for v in grid]) if grid else [()]
     points = []
     for combo in combos:

@@ -1,0 +1,214 @@
+"""Every bad command line found so far: exit 2 and a message that names the problem.
+
+One table of (argv, expected part of the message), run in-process through
+``armsync.cli.main`` in a folder prepared with bad files (``workspace``). None of them may
+simulate: the simulation entry points are replaced by one that fails the test. Issue 17's
+list (a non-UTF-8 scenario, solver.max_steps = 10**30, --out a file or not writable, a
+range of 10**12 values, a folder given as the scenario) comes first; then every other bad
+input found by trying.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import armsync.scenario
+import armsync.scenario.run
+from armsync.cli import EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, main
+from armsync.scenario import load_scenario
+from armsync.scenario.edit import export_toml
+
+# A read-only place for "--out not writable": /sys is mounted read-only for every user,
+# root included (a chmod'ed folder would not stop root).
+READ_ONLY = Path("/sys")
+
+CATALOGUE = [
+    # --- issue 17's list --------------------------------------------------------------
+    ("show latin1.toml", "scenario file 'latin1.toml' is not UTF-8 text (byte e9 at line 1, "
+                           "offset 11)"),
+    ("run latin1.toml --out o", "expected a TOML file saved as UTF-8"),
+    ("show max-steps.toml", "solver.max_steps = 1000000000000000000000000000000: expected a "
+                            "positive integer below 2**31"),
+    ("show max-steps-float.toml", "solver.max_steps = 1e+30: expected a positive integer"),
+    ("run paper-fig4 --out afile", "--out 'afile' is a file: expected a folder"),
+    ("run paper-fig4 --out afile/run", "'afile' is a file, so nothing can be created below it"),
+    ("compare paper-fig4 paper-fig5 --out afile", "--out 'afile' is a file"),
+    ("design paper-fig4 --out afile", "--out 'afile' is a file"),
+    ("reproduce paper --out afile", "--out 'afile' is a file"),
+    ("plot notarun --out afile", "--out 'afile' is a file"),
+    ("report notarun --out folder", "--out 'folder' is a folder: expected a file name"),
+    ("animate notarun --out folder", "--out 'folder' is a folder: expected a file name"),
+    ("animate notarun --out afile/arms.gif", "'afile' is a file, so nothing can be created"),
+    ("batch paper-fig4 --vary control.k=1,2 --out afile", "--out 'afile' is a file"),
+    ("batch paper-fig4 --vary 'control.k=range(0, 1e12, 1)' --out sweep",
+     "control.k=range(0, 1e12, 1)"),
+    ("batch paper-fig4 --vary 'control.k=linspace(1, 2, 1e12)' --out sweep",
+     "control.k=linspace(1, 2, 1e12)"),
+    ("show folder", "scenario 'folder' is a folder: expected a TOML file or a built-in name"),
+    ("run folder --out o", "scenario 'folder' is a folder"),
+    # --- a run's folder is replaced whole: never one that holds other things ----------
+    ("run paper-fig4 --out notarun", "--out 'notarun' is a folder that was not written by "
+                                     "`armsync run` (it holds notes.txt"),
+    ("run paper-fig4 --out .", "--out '.' holds the working directory"),
+    # --- the size of result.nc, estimated before simulating ---------------------------
+    ("run tiny-save-dt.toml --out o", "output.save_dt = 1e-07 s: result.nc would be about "
+                                      "64.8 GB (100,000,001 saved instants x 6 agents)"),
+    ("run tiny-save-dt.toml --out o --save metrics", "result.nc would be about 15.2 GB"),
+    ("run tiny-save-dt.toml --out o --max-output-size 20GB", "above --max-output-size 20 GB"),
+    ("run paper-fig4 --out o --max-output-size 0", "'0': expected a size > 0"),
+    ("run paper-fig4 --out o --max-output-size lots", "'lots': expected a size > 0"),
+    # --- run --------------------------------------------------------------------------
+    ("run paper-fig4 --out o --settle-time nan", "--settle-time nan: expected a time in [0, 10]"),
+    ("run paper-fig4 --out o --settle-time 99", "--settle-time 99: expected a time in [0, 10]"),
+    ("run paper-fig4 --out o --settle-time -1", "--settle-time -1: expected a time in"),
+    ("run paper-fig4 --out o --save metrics --csv", "--csv needs the trajectory"),
+    ("run paper-fig4 --out o --save metrics --figures", "--figures needs the trajectory"),
+    ("run paper-fig4 --out o --inverse pseudo", "invalid choice: 'pseudo'"),
+    ("run nonexistent --out o", "scenario 'nonexistent' is neither a file nor a built-in"),
+    ("run missing.toml --out o", "scenario file 'missing.toml' does not exist"),
+    ("show not-toml.toml", "not-toml.toml: not valid TOML"),
+    ("show paper-fig4 --json --toml", "argument --toml: not allowed with argument --json"),
+    # --- batch ------------------------------------------------------------------------
+    ("batch paper-fig4 --vary control.k=1,2 --runs 0 --out sweep",
+     "--runs 0: expected an integer >= 1"),
+    ("batch paper-fig4 --vary control.k=1,2 --chunk-size 0 --out sweep",
+     "--chunk-size 0: expected an integer >= 1"),
+    ("batch paper-fig4 --vary control.k=1,2 --workers 0 --out sweep",
+     "--workers 0: expected an integer >= 1"),
+    ("batch paper-fig4 --out sweep", "--vary: give at least one FIELD=SPEC"),
+    ("batch paper-fig4 --vary control.bogus=1,2 --out sweep", "control.bogus"),
+    ("batch paper-fig4 --vary 'control.k=uniform(2, 1)' --out sweep", "needs B > A"),
+    # --- compare, design, exosystem ---------------------------------------------------
+    ("compare nonexistent --out cmp", "scenario 'nonexistent' is neither a file nor"),
+    ("compare paper-fig4 --settle-time nan --out cmp", "--settle-time nan: expected a finite"),
+    ("design paper-fig4 --rho 0", "--rho: '0': expected a number > 0"),
+    ("design paper-fig4 --eps -1", "eps = -1.0: expected a finite number > 0"),
+    ("design paper-fig4 --synthesize c --c-max -1", "--c-max: '-1': expected a number > 0"),
+    ("design paper-fig4 --synthesize k --k-max nan", "--k-max: 'nan': expected a finite"),
+    ("design paper-fig4 --weights 0,0", "weights must be >= 0, not both 0"),
+    ("design paper-fig4 --synthesize z", "invalid choice: 'z'"),
+    ("exosystem --omega nan 'sin(t)'", "--omega: 'nan': expected a finite number"),
+    ("exosystem --omega 0 'sin(t)'", "--omega: '0': expected a number > 0"),
+    ("exosystem --omega 1 --t0 inf 'sin(t)'", "--t0: 'inf': expected a finite number"),
+    ("exosystem --omega 1 'bogus(t)'", "'bogus' at column 1 is not allowed"),
+    # --- plot, animate, report, init ----------------------------------------------------
+    ("plot nonexistent", "'nonexistent' does not exist: expected a run folder"),
+    ("plot notarun", "'notarun' is a folder without result.nc"),
+    ("plot notarun --what bogus", "plot --what 'bogus': unknown figure(s) bogus; expected "
+                                  "comma-separated names among errors"),
+    ("plot notarun --what ,", "plot --what '': unknown figure(s) (none given)"),
+    ("plot notarun --format gif", "--format: 'gif': expected some of png, pdf, svg"),
+    ("plot notarun --bound -1", "--bound: '-1': expected a number > 0"),
+    ("animate notarun --out arms.gif --fps -1", "--fps: '-1': expected an integer >= 1"),
+    ("animate notarun --out arms.gif --fps 0", "--fps: '0': expected an integer >= 1"),
+    ("animate notarun --out arms.gif --max-frames 1", "expected fps > 0 and at least 2"),
+    ("animate notarun --out arms.txt", "out = 'arms.txt': expected a .gif or .mp4 file"),
+    ("animate notarun --out arms.gif", "'notarun' is a folder without result.nc"),
+    ("report notarun --out r.html", "source = 'notarun' is not an armsync output folder"),
+    ("report nonexistent --out r.html", "source = 'nonexistent' does not exist"),
+    ("init a/b", "init: name = 'a/b': expected a name, not a path"),
+    ("init x --from nonexistent", "scenario 'nonexistent' is neither a file nor"),
+    ("init x --out afile", "init: 'afile' exists; choose another --out or add --force"),
+]
+
+def can_create_in(folder: Path) -> bool:
+    """Whether a folder can be made in ``folder`` (os.access says yes to root even where
+    the file system refuses)."""
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=folder))
+    except OSError:
+        return False
+    return True
+
+
+NOT_WRITABLE = pytest.param(
+    f"run paper-fig4 --out {READ_ONLY / 'armsync-out'}",
+    f"the folder '{READ_ONLY}' is not writable",
+    marks=pytest.mark.skipif(not READ_ONLY.is_dir() or can_create_in(READ_ONLY),
+                             reason="no read-only /sys here"),
+    id="out-not-writable")
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> Path:
+    """A folder with the bad files the table names: latin1.toml (a Latin-1 byte), the
+    max-steps files, tiny-save-dt.toml (paper-fig4 saved every 1e-7 s), not-toml.toml,
+    afile (a plain file), folder (an empty folder) and notarun (a folder of notes)."""
+    root = tmp_path_factory.mktemp("bad-input")
+    fig4 = export_toml(load_scenario("paper-fig4"))
+    (root / "latin1.toml").write_bytes(b'name = "caf\xe9"\ndescription = "\xff"\n')
+    solver = "[solver]\nmax_steps = {}\n\n[simulation]"
+    (root / "max-steps.toml").write_text(fig4.replace("[simulation]",
+                                                      solver.format(10**30), 1))
+    (root / "max-steps-float.toml").write_text(fig4.replace("[simulation]",
+                                                            solver.format("1e30"), 1))
+    tiny = re.sub(r"save_dt = [0-9.e-]+", "save_dt = 1e-7", fig4, count=1)
+    assert tiny != fig4
+    (root / "tiny-save-dt.toml").write_text(tiny)
+    (root / "not-toml.toml").write_text("name = \n")
+    (root / "afile").write_text("not a folder\n")
+    (root / "folder").mkdir()
+    (root / "notarun").mkdir()
+    (root / "notarun" / "notes.txt").write_text("mine\n")
+    return root
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Any simulation fails the test: a bad input must be refused before one starts."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("a bad input reached the simulation")
+
+    monkeypatch.setattr(armsync.scenario, "run_scenario", refuse)
+    monkeypatch.setattr(armsync.scenario.run, "simulate", refuse)
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str]:
+    """``armsync.cli.main(argv)``'s exit code (argparse's SystemExit included) and
+    stderr."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command, expected", [*CATALOGUE, NOT_WRITABLE])
+def test_bad_input_exits_2_with_a_message(command, expected, workspace, no_simulation,
+                                          monkeypatch, capsys):
+    monkeypatch.chdir(workspace)
+    before = sorted(p.name for p in workspace.iterdir())
+    code, err = run_cli(shlex.split(command), capsys)
+    assert code == EXIT_BAD_INPUT, err
+    assert expected in err
+    assert "Traceback" not in err
+    # nothing was written, not even a folder
+    assert sorted(p.name for p in workspace.iterdir()) == before
+
+
+def test_the_catalogue_lists_each_command_once():
+    commands = [command for command, _ in CATALOGUE]
+    assert len(commands) == len(set(commands))
+
+
+def test_a_closed_stdout_ends_quietly_with_141(tmp_path):
+    """`armsync show paper-fig4 | head`: the reader is gone before anything is written
+    (the read end is closed first, so the first write fails every time)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        done = subprocess.run([sys.executable, "-m", "armsync.cli", "show", "paper-fig4"],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True,
+                              timeout=120)
+    finally:
+        os.close(write_end)
+    assert done.returncode == EXIT_BROKEN_PIPE == 141
+    assert done.stderr == ""
