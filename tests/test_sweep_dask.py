@@ -281,3 +281,67 @@ def test_an_address_without_a_scheduler_is_a_clear_error():
     with pytest.raises(ArmsyncError, match=f"--scheduler '{address}': could not connect"):
         with ChunkRunner(scheduler=address, log=lambda line: None):
             pass
+
+
+SWEEP_CLIENT = """
+import copy, json, sys
+import psutil
+from armsync.scenario import load_scenario
+from armsync.sweep import parse_vary, run_sweep
+raw = copy.deepcopy(load_scenario("paper-continuous").raw)
+raw["simulation"]["t1"] = 0.3
+raw["output"]["settle_time"] = 0.1
+
+def log(line):
+    if line.startswith("dask:"):   # the cluster is up: say who its processes are
+        print(json.dumps([p.pid for p in psutil.Process().children(recursive=True)]),
+              flush=True)
+
+run_sweep(load_scenario(raw), [parse_vary("control.k=linspace(100,400,8)")], {out!r},
+          seed=3, chunk_size=2, workers=2, progress=False, log=log)
+"""
+
+
+@pytest.mark.slow
+def test_a_sweep_whose_client_is_killed_leaves_no_process_and_resumes(tmp_path):
+    import pandas as pd
+
+    out = tmp_path / "sweep"
+    client = subprocess.Popen([sys.executable, "-c", SWEEP_CLIENT.format(out=str(out))],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        processes = [psutil.Process(pid) for pid in json.loads(client.stdout.readline())]
+        wait_for(lambda: len(list((out / "chunks").glob("chunk-*.parquet"))) >= 1,
+                 "a first chunk file", timeout=120)
+        os.kill(client.pid, signal.SIGKILL)   # mid-sweep: the other chunks are not done
+        client.wait(timeout=WORKER_WAIT_S)
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+    assert survivors(processes) == []
+    done_before = len(list((out / "chunks").glob("chunk-*.parquet")))
+    assert 1 <= done_before < 4
+
+    from armsync.scenario import load_scenario
+    from armsync.sweep import parse_vary, run_sweep
+
+    import copy
+
+    raw = copy.deepcopy(load_scenario("paper-continuous").raw)
+    raw["simulation"]["t1"] = 0.3
+    raw["output"]["settle_time"] = 0.1
+    scenario = load_scenario(raw)
+    varies = [parse_vary("control.k=linspace(100,400,8)")]
+    lines = []
+    summary = run_sweep(scenario, varies, out, seed=3, chunk_size=2, workers=1,
+                        progress=False, log=lines.append)
+    assert summary["work"]["runs_resumed"] >= 2 * min(done_before, 1), summary["work"]
+    assert any("resuming" in line for line in lines), lines
+    calm = run_sweep(scenario, varies, tmp_path / "calm", seed=3, chunk_size=2, workers=1,
+                     progress=False, log=lambda *_: None)
+    assert calm["n_runs"] == 8
+    resumed, undisturbed = (pd.read_parquet(folder / "runs.parquet").drop(
+        columns=list(TIMING_COLUMNS)) for folder in (out, tmp_path / "calm"))
+    assert sorted(resumed["run"]) == list(range(8))
+    pd.testing.assert_frame_equal(resumed, undisturbed, check_exact=True)

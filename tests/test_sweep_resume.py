@@ -86,6 +86,28 @@ def test_a_whole_resume_solves_nothing_and_reports_no_rate(done):
     assert any("resuming: 2 of 2 chunks" in line for line in lines)
 
 
+def test_files_sweep_json_does_not_list_yet_are_trusted_by_the_record_beside_them(done):
+    # A client killed within a second of a task's end leaves the task's file and its record
+    # (chunks/NAME.json) but not sweep.json's entry: the next run checks the file against
+    # that record and keeps it, rather than solving it again.
+    out, _, table = done
+    manifest = json.loads((out / "sweep.json").read_text())
+    manifest["chunks"] = {}
+    (out / "sweep.json").write_text(json.dumps(manifest))
+    summary, lines = sweep(out)
+    assert summary["chunks_run"] == 0 and summary["work"]["runs_resumed"] == 4, lines
+    pd.testing.assert_frame_equal(table.drop(columns=TIMING), table_of(out))
+    # a record that does not match its file is no alibi: the file is run again
+    manifest["chunks"] = {}
+    (out / "sweep.json").write_text(json.dumps(manifest))
+    beside = chunk_path(out, chunk_name(0)).with_suffix(".json")
+    record = json.loads(beside.read_text())
+    beside.write_text(json.dumps({**record, "sha256": "0" * 64}))
+    summary, lines = sweep(out)
+    assert summary["chunks_run"] == 1
+    assert any(line.startswith("chunk-00000: checksum mismatch") for line in lines), lines
+
+
 def test_a_partial_resume_counts_only_its_own_runs(done):
     out, _, _ = done
     chunk_path(out, chunk_name(0)).unlink()

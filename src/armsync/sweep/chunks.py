@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from armsync.errors import ArmsyncError
-from armsync.io import atomic_write, file_digest
+from armsync.io import atomic_write, file_digest, write_json
 
 CHUNK_DIR = "chunks"
 # Columns that describe how a row was computed, not the run: left out of comparisons.
@@ -61,6 +61,31 @@ def write_rows(out, name: str, frame) -> dict:
 
     path = atomic_write(chunk_path(out, name), write)
     return dict(file=str(path.relative_to(Path(out))), **record)
+
+
+def record_path(out, name: str) -> Path:
+    """The record written beside ``chunks/NAME.parquet`` by the task that wrote it."""
+    return chunk_path(out, name).with_suffix(".json")
+
+
+def write_record(out, name: str, record: dict) -> Path:
+    """Write a task's record of its file (:func:`write_rows`'s, with the task's counts)
+    beside the file, atomically, right after the file: a client killed before it updated
+    sweep.json leaves, for each file done, the record that lets the next run trust it."""
+    return write_json(record_path(out, name), record)
+
+
+def read_record(out, name: str) -> dict | None:
+    """The record beside ``chunks/NAME.parquet``, or None if there is none or it does not
+    parse (then the file is run again)."""
+    import json
+
+    path = record_path(out, name)
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
 
 
 def check_file(out, record: dict | None, name: str) -> str | None:

@@ -31,7 +31,7 @@ from pathlib import Path
 from armsync.errors import ScenarioError
 from armsync.io import clean_leftovers, write_json
 from armsync.scenario.schema import Scenario
-from armsync.sweep.chunks import (check_file, chunk_name, join_rows, retry_name,
+from armsync.sweep.chunks import (check_file, chunk_name, join_rows, read_record, retry_name,
                                   sweep_differences, sweep_identity)
 from armsync.sweep.metrics import TRAFFIC_COLUMNS, chunk_metrics, traffic_columns
 from armsync.sweep.plan import START_MARGIN, SweepPlan, effective_raw, plan_sweep
@@ -195,7 +195,9 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
                    chunk_size=size, n_runs=plan.n_runs, max_steps=final, out=str(out))
         if in_process:
             keep_sweep(key, scenario, plan)
-        records, todo, retries = _trusted(out, old, n_chunks, log)
+        records, todo, retries = _trusted(
+            out, old, n_chunks, log,
+            requeue=lambda rec: _requeue(rec, final, first, time_budget, log))
         summary = dict(key=key, sweep=identity, scenario=scenario.name,
                        source=identity["source"], varies=identity["varies"],
                        runs_per_point=runs, n_runs=plan.n_runs, seed=seed, mode=mode,
@@ -306,11 +308,22 @@ def _folder_sweep(manifest: Path, identity: dict, out: Path) -> dict | None:
     return old
 
 
-def _trusted(out: Path, old: dict | None, n_chunks: int, log):
+def _trusted(out: Path, old: dict | None, n_chunks: int, log, *, requeue):
     """(records of the files that check out, chunks to run, stragglers to re-run). A file
     that fails its check is named with the reason and run again; a missing one silently
-    (it was never written)."""
+    (it was never written). A file that sweep.json does not list yet (a client killed
+    within a second of its task) is checked against the record its task wrote beside it
+    (:func:`armsync.sweep.chunks.read_record`), its stragglers re-queued by ``requeue``."""
     records = {} if old is None else dict(old.get("chunks") or {})
+    for i in range(n_chunks):
+        name = chunk_name(i)
+        if name not in records and (beside := read_record(out, name)) is not None:
+            beside["requeue"] = requeue(beside)
+            records[name] = {k: beside[k] for k in RECORD_KEYS if k in beside}
+            for run, _, _ in beside["requeue"]:
+                again = retry_name(run)
+                if again not in records and (retry := read_record(out, again)) is not None:
+                    records[again] = {k: retry[k] for k in RECORD_KEYS if k in retry}
     good, todo, retries = {}, [], []
     for i in range(n_chunks):
         name = chunk_name(i)

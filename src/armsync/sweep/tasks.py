@@ -20,7 +20,7 @@ import numpy as np
 
 from armsync.engine import simulate_batch
 from armsync.scenario import build_control, build_network, scenario_from_dict
-from armsync.sweep.chunks import chunk_name, retry_name, write_rows
+from armsync.sweep.chunks import chunk_name, retry_name, write_record, write_rows
 from armsync.sweep.metrics import chunk_metrics
 from armsync.sweep.plan import SweepPlan, plan_sweep
 from armsync.sweep.spec import Vary
@@ -108,12 +108,14 @@ def run_chunk(job: dict, index: int, members=None, max_steps: int | None = None,
     record = write_rows(job["out"], name, frame)
     stragglers = runs[spent].tolist() if budget < job["max_steps"] else []
     steps = int(np.max(batch.num_steps)) if np.size(batch.num_steps) else 0
-    return dict(record, name=name, runs=runs.tolist(), compile_s=batch.timings["compile_s"],
-                run_s=batch.timings["run_s"], wall_s=wall, max_steps=budget,
-                seconds_per_step=batch.timings["run_s"] / max(steps, 1),
-                stragglers=stragglers,
-                status={k: int(v) for k, v in frame["status"].value_counts().items()},
-                cores=cores())
+    result = dict(record, name=name, runs=runs.tolist(), compile_s=batch.timings["compile_s"],
+                  run_s=batch.timings["run_s"], wall_s=wall, max_steps=budget,
+                  seconds_per_step=batch.timings["run_s"] / max(steps, 1),
+                  stragglers=stragglers,
+                  status={k: int(v) for k, v in frame["status"].value_counts().items()},
+                  cores=cores())
+    write_record(job["out"], name, result)
+    return result
 
 
 def cores() -> list[int] | None:
