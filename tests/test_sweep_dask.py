@@ -128,7 +128,9 @@ def test_worker_killed_mid_run_reruns_its_task_once(tmp_path):
         killer.start()
         done = list(runner.run(dask_tasks.logged_square, tasks))
         killer.join()
-        assert runner.n_workers == 2   # the nanny started a fresh worker
+        # the nanny starts a fresh worker; on a loaded machine that can take longer than
+        # the remaining tasks, so wait for it rather than look once
+        wait_for(lambda: runner.n_workers == 2, "the nanny's fresh worker")
         processes += cluster_children()
     assert sorted(i for i, _ in done) == [0, 1, 2, 3]          # each yielded once
     assert dict(done) == {x: x * x for x in range(4)}
