@@ -101,7 +101,8 @@ def test_report_of_a_run_is_one_html_file(runs, tmp_path):
 def test_compare_of_run_folders_tables_the_differences(runs, tmp_path):
     # The runs' own T0 (0.5 s and 0.2 s): the largest lies beyond net-event's 0.4 s horizon.
     code, _, err = call("compare", runs["fig4"], runs["event"], "--out", tmp_path)
-    assert code == EXIT_BAD_INPUT and "T0 = 0.5 s lies outside the horizon [0, 0.4] s" in err
+    assert code == EXIT_BAD_INPUT and "T0 = 0.5 s" in err
+    assert "lies outside net-event's horizon [0, 0.4] s" in err
     code, stdout, err = call("compare", runs["fig4"], runs["event"], "--out", tmp_path,
                              "--settle-time", "0.2")
     assert code == EXIT_RUN_STOPPED, err  # the first run stopped

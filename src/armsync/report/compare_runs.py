@@ -17,7 +17,7 @@ from pathlib import Path
 from armsync.errors import ArmsyncError
 from armsync.io import write_json, write_text_atomic
 from armsync.plots import plot_compare
-from armsync.report.compare import SETTLE_TIME_ATOL, compare_row, cumulative_messages
+from armsync.report.compare import common_settle_time, compare_row, cumulative_messages
 
 RESULT_FILE = "result.nc"
 # The quantities whose differences are tabled: (row key, label, unit), traffic per kind.
@@ -52,7 +52,9 @@ def compare_runs(folders: Sequence, out_dir, *, settle_time: float | None = None
             raise ArmsyncError(f"compare: {str(folder)!r} is not a run folder (no {RESULT_FILE})")
         result = load_result(folder)
         loaded.append((result, scenario_from_result(result)))
-    t0, note = _settle_time([r for r, _ in loaded], settle_time)
+    # The rebuilt scenarios hold each run's own T0 and horizon: the same rule as a
+    # comparison of scenarios.
+    t0, note = common_settle_time([sc for _, sc in loaded], settle_time)
     labels = _labels(folders)
     rows = []
     for label, folder, (result, scenario) in zip(labels, folders, loaded):
@@ -82,29 +84,6 @@ def _labels(folders: Sequence) -> list[str]:
         seen[name] = seen.get(name, 0) + 1
         out.append(name if seen[name] == 1 else f"{name} #{seen[name]}")
     return out
-
-
-def _settle_time(results, settle_time):
-    """The common T0: ``settle_time`` if given, else the runs' own (the largest if they
-    differ, said in the note); it must lie in every run's horizon."""
-    note = None
-    if settle_time is None:
-        own = [float(r.metadata.get("settle_time", r.t_span[0] + 0.5 * (r.t_span[1]
-                                                                          - r.t_span[0])))
-               for r in results]
-        settle_time = max(own)
-        if max(own) - min(own) > SETTLE_TIME_ATOL:
-            note = (f"the runs' settle times differ ({', '.join(f'{v:g}' for v in own)} s): "
-                    f"using the largest, T0 = {settle_time:g} s, for all")
-    if not math.isfinite(settle_time):
-        raise ArmsyncError(f"--settle-time {settle_time:g}: expected a finite time")
-    for r in results:
-        a, b = r.t_span
-        if not a <= settle_time <= b:
-            raise ArmsyncError(f"T0 = {settle_time:g} s lies outside the horizon [{a:g}, "
-                               f"{b:g}] s of {r.metadata.get('scenario')}; give a "
-                               "--settle-time inside every horizon")
-    return float(settle_time), note
 
 
 def _value(row: dict, key: str):
