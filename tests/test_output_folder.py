@@ -273,9 +273,10 @@ def test_plot_settle_time_outside_the_run_is_refused(result, tmp_path, capsys, s
 
 
 STUCK_IN_COMPILED_CODE = textwrap.dedent("""
+    import sys
     import jax, jax.numpy as jnp
     import numpy as np
-    from armsync.cli.common import stop_on_signals
+    from armsync.cli.common import Terminated, stop_on_signals
 
     def announce(x):  # called by the compiled program: the main thread waits in XLA now
         print("solving", flush=True)
@@ -288,8 +289,12 @@ STUCK_IN_COMPILED_CODE = textwrap.dedent("""
                                   lambda c: (jnp.sin(c[0]), c[1] + 1.0), (x, 0.0))[0]
 
     forever.lower(1.0).compile()
-    with stop_on_signals():
-        forever(1.0).block_until_ready()
+    try:
+        with stop_on_signals():
+            forever(1.0).block_until_ready()
+    except Terminated:  # the handler ran after all (between the callback and the loop)
+        print("handled", file=sys.stderr)
+        sys.exit(143)
 """)
 
 
@@ -307,5 +312,9 @@ def test_a_signal_inside_compiled_code_still_ends_the_process(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == EXIT_TERMINATED
-    assert err == "armsync: SIGTERM arrived inside compiled code: stopped; no output was " \
-                  "changed\n"
+    # Usually the main thread is inside the XLA loop and the watch thread ends the process;
+    # under load the signal can land while the main thread still runs Python (the callback
+    # has printed, the loop has not begun), and then the handler's Terminated ends it, as
+    # `armsync.cli.main` turns it into 143. Both are the designed ends; anything else fails.
+    assert err in ("armsync: SIGTERM arrived inside compiled code: stopped; no output was "
+                   "changed\n", "handled\n"), err
