@@ -82,6 +82,11 @@ class AbstractLaw(eqx.Module):
     TRIGGERED: ClassVar[bool] = False
     # True when the law's events may set the joint speeds (impulses, :meth:`jump`).
     JUMPS: ClassVar[bool] = False
+    # True when every agent applies its feedback gain k_i (each agent tracks a reference
+    # of its own), not only the pinned ones: ``control.k`` is then > 0 for every agent.
+    FEEDBACK_EVERY_AGENT: ClassVar[bool] = False
+    # False when the law runs all the time and refuses a work/rest [schedule].
+    USES_SCHEDULE: ClassVar[bool] = True
 
     @abc.abstractmethod
     def torques(self, inputs: LawInputs, state=None, unit=None):
@@ -98,6 +103,12 @@ class AbstractLaw(eqx.Module):
         """Which inverse of J the torques use, ``"exact"`` or ``"damped"``: the start check
         refuses |det J| = 0 only for the exact one, and statuses suggest the damped one."""
         return "exact"
+
+    def reference(self, inputs: LawInputs, state=None):
+        """The x_d each agent tracks (m rows of shape (N,)): its own estimate or prediction
+        of the leader's, or ``None`` when every agent tracks the true x_d. The engine saves
+        it (``Result.reference``) for the estimation error ||x^_d,i - x_d||."""
+        return None
 
     def gravity_compensation(self, inputs: LawInputs, unit=None):
         """The gravity torque the law adds (n rows), from its own model of the arms, or

@@ -132,6 +132,9 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state
     effort = sum(uj**2 for uj in u)
     signals = dict(x=x, dx=dx, xd=xd, dxd=dxd, u=u, coupling=tau_c, s=s, ddq=ddq,
                    manip=jnp.abs(jacobian_measure(jac)), work=work, inputs=inputs)
+    reference = problem.control.reference(inputs, law_state)
+    if reference is not None:  # the x_d each agent tracks, where it is not the leader's
+        signals["reference"] = reference
     return ddq, effort, signals
 
 

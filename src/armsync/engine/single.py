@@ -167,6 +167,8 @@ def simulate(
         work = np.asarray(sig["work"]).astype(bool)
         series = dict(q=q, dq=dq, x=np.asarray(sig["x"]), xd=np.asarray(sig["xd"]),
                       u=np.asarray(sig["u"]), coupling=np.asarray(sig["coupling"]))
+        if "reference" in sig:
+            series["reference"] = np.asarray(sig["reference"])
     else:
         err, manip, effort = y_out
         work = np.asarray(_compiled_work()(jnp.asarray(t_out), problem.starts,

@@ -325,9 +325,13 @@ def control_fields(data, graph: Digraph) -> dict:
         k = read_vector(kval, "control.k", n)
     else:
         k = np.full(n, read_number(c, "k", "control", gt=0))  # every pinned agent's gain
+    # Agents that apply their gain: the pinned ones, or all of them for a law whose every
+    # agent tracks a reference of its own (the observer law).
+    feedback = np.ones(n, dtype=bool) if LAW_KINDS[law].FEEDBACK_EVERY_AGENT else mask
     for i in range(n):
-        if k[i] < 0 or (mask[i] and k[i] <= 0):
-            need = "> 0 (agent is pinned)" if mask[i] else ">= 0"
+        if k[i] < 0 or (feedback[i] and k[i] <= 0):
+            need = ("> 0 (agent is pinned)" if mask[i] else "> 0 (every agent tracks its "
+                    "own estimate)") if feedback[i] else ">= 0"
             raise ScenarioError(f"control.k[{i + 1}] = {k[i]:g}: expected {need}")
     inverse = c.get("inverse", "exact")
     if inverse not in INVERSES:
@@ -338,7 +342,7 @@ def control_fields(data, graph: Digraph) -> dict:
         raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
                             f"{', '.join(SLIDING_FORMS)}")
     options = {key: c[key] for key in own_keys if key in c}
-    return dict(law=law, lam=lam, c=coupling, k=k * mask, pinned=mask, inverse=inverse,
+    return dict(law=law, lam=lam, c=coupling, k=k * feedback, pinned=mask, inverse=inverse,
                 damping=damping, sliding=sliding, options=options)
 
 
@@ -352,6 +356,11 @@ def parse_schedule(data, law: str) -> Schedule:
         raise ScenarioError(f"schedule = {spec!r}: expected a table")
     # The kind (armsync.schedules.SCHEDULE_KINDS) validates its own table.
     schedule = schedule_from_table(spec, "schedule")
+    if law in LAW_KINDS and not LAW_KINDS[law].USES_SCHEDULE \
+            and not isinstance(schedule, AlwaysOn):
+        raise ScenarioError(f"schedule.kind = {spec.get('kind')!r}: control.law = {law!r} "
+                            "runs all the time; remove [schedule] or set schedule.kind = "
+                            "'always'")
     if law == "continuous" and not isinstance(schedule, AlwaysOn):
         raise ScenarioError(
             f"schedule.kind = {spec.get('kind')!r}: control.law = 'continuous' applies law (28) "
