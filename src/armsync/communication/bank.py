@@ -134,7 +134,7 @@ class Bank(eqx.Module):
         guess, _ = self.believed(state, t)
         error = jnp.sqrt(jnp.sum((value - guess) ** 2, axis=-1))
         size = jnp.sqrt(jnp.sum(value**2, axis=-1))
-        return link.threshold + link.relative * size - error
+        return link.threshold_at(t) + link.relative * size - error
 
     def send_values(self, state, t, value):
         """(C_s,) send triggers; a sender sends when its value reaches 0 (-inf: never).
@@ -142,13 +142,18 @@ class Bank(eqx.Module):
         link = self.link
         if link.streams:
             return jnp.full((self.n_senders,), -jnp.inf)
-        if link.rule in TIMED:
-            return t - state["next_t"]
         dwell = t - state["sent_t"] - link.min_interval
-        budget = self.budget(state, t, value)
-        if link.rule == "dynamic":
-            return jnp.minimum(-(state["eta"] + link.theta * budget), dwell)
-        return jnp.minimum(-budget, dwell)
+        if link.rule in TIMED:
+            g = t - state["next_t"]
+        elif link.rule == "dynamic":
+            g = jnp.minimum(-(state["eta"] + link.theta * self.budget(state, t, value)),
+                            dwell)
+        else:
+            g = jnp.minimum(-self.budget(state, t, value), dwell)
+        # A sender with no receiver channel (an agent without out-edges) has nobody to
+        # tell: its rule would only restart the solve.
+        heard_by = jnp.zeros(self.n_senders, bool).at[self.source].set(True)
+        return jnp.where(heard_by, g, -jnp.inf)
 
     def arrival_values(self, state, t):
         """(C_r,) t - arrival time of the message in flight (-inf: none)."""

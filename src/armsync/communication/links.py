@@ -10,7 +10,10 @@
 - ``event``: sends when the receivers' prediction is off by more than ``threshold`` +
   ``relative`` |x| (the sender runs the receivers' predictor; |.| the Euclidean norm of the
   value, the position part for the leader), never sooner than ``min_interval`` after its
-  last message;
+  last message. ``threshold_initial`` and ``threshold_time`` add a decaying part,
+  threshold + threshold_initial exp(-(t - t0) / threshold_time) (the time-dependent
+  threshold of Seyboth, Dimarogonas and Johansson, Automatica 49(1), 2013): coarse messages
+  while a transient decays, fine ones after it;
 - ``random``: intervals drawn uniformly in [``min_interval``, ``max_interval``] (seeded);
 - ``dynamic``: the event rule with an internal variable eta (Girard's dynamic triggering,
   IEEE TAC 2015): eta' = -``beta`` eta + (a + r |x| - |x - x^|), eta(t0) = ``eta0``, and a
@@ -56,7 +59,8 @@ RULES = ("continuous", "schedule", "periodic", "event", "random", "dynamic", "se
 STREAMS = ("continuous", "schedule")
 LINK_KEYS = frozenset({"send", "predictor", "period", "offset", "threshold", "relative",
                        "min_interval", "max_interval", "delay", "delay_max", "loss", "drop",
-                       "quantum", "seed", "beta", "theta", "eta0", "burst"})
+                       "quantum", "seed", "beta", "theta", "eta0", "burst",
+                       "threshold_initial", "threshold_time"})
 BURST_KEYS = frozenset({"enter", "leave", "loss_bad"})
 # Rules whose next send instant is a time (the others cross a state threshold).
 TIMED = ("periodic", "random", "self")
@@ -90,10 +94,20 @@ class Link(eqx.Module):
     enter: jnp.ndarray = None  # burst loss: good -> bad, bad -> good, loss when bad
     leave: jnp.ndarray = None
     loss_bad: jnp.ndarray = None
+    threshold_initial: jnp.ndarray = None  # decaying part of the threshold, and its time
+    threshold_time: jnp.ndarray = None
+    t0: jnp.ndarray = None
 
     @property
     def streams(self) -> bool:
         return self.rule in STREAMS
+
+    def threshold_at(self, t):
+        """threshold + threshold_initial exp(-(t - t0) / threshold_time)."""
+        if self.threshold_initial is None:
+            return self.threshold
+        return self.threshold + self.threshold_initial * jnp.exp(
+            -(t - self.t0) / self.threshold_time)
 
     def draw(self, stream: int, who, number):
         """Uniform [0, 1) numbers for (``who``, ``number``) pairs, reproducible per seed."""
@@ -170,13 +184,15 @@ class Link(eqx.Module):
             if key not in table:
                 raise ScenarioError(f"{field}.{key}: missing; send = {rule!r} needs it")
         allowed = {"continuous": set(), "schedule": set(), "periodic": {"period", "offset"},
-                   "event": {"threshold", "relative", "min_interval"},
+                   "event": {"threshold", "relative", "min_interval", "threshold_initial",
+                             "threshold_time"},
                    "self": {"threshold", "relative", "min_interval"},
                    "dynamic": {"threshold", "relative", "min_interval", "beta", "theta",
-                               "eta0"},
+                               "eta0", "threshold_initial", "threshold_time"},
                    "random": {"min_interval", "max_interval"}}[rule]
         for key in ("period", "offset", "threshold", "relative", "min_interval",
-                    "max_interval", "beta", "theta", "eta0"):
+                    "max_interval", "beta", "theta", "eta0", "threshold_initial",
+                    "threshold_time"):
             if key in table and key not in allowed:
                 raise ScenarioError(f"{field}.{key}: does not apply to send = {rule!r}")
         period = number("period", 1.0, gt=0)
@@ -199,6 +215,12 @@ class Link(eqx.Module):
         beta = number("beta", 1.0, gt=0)
         theta = number("theta", 1.0, gt=0)
         eta0 = number("eta0", 0.0, ge=0)
+        if ("threshold_initial" in table) != ("threshold_time" in table):
+            raise ScenarioError(f"{field}: threshold_initial and threshold_time go together "
+                                "(the decaying part of the threshold needs both)")
+        decaying = "threshold_initial" in table
+        threshold_initial = number("threshold_initial", 0.0, ge=0)
+        threshold_time = number("threshold_time", 1.0, gt=0)
         burst = _burst(table.get("burst"), f"{field}.burst")
         if burst is not None and not 0.0 <= loss <= 1.0:
             raise ScenarioError(f"{field}.loss = {loss}: expected in [0, 1]")
@@ -241,7 +263,11 @@ class Link(eqx.Module):
                    burst=burst is not None,
                    enter=as_array(burst["enter"] if burst else 0.0),
                    leave=as_array(burst["leave"] if burst else 1.0),
-                   loss_bad=as_array(burst["loss_bad"] if burst else 1.0))
+                   loss_bad=as_array(burst["loss_bad"] if burst else 1.0),
+                   threshold_initial=as_array(threshold_initial) if decaying else None,
+                   threshold_time=as_array(threshold_time) if decaying else None,
+                   t0=as_array(t_span[0] if t_span is not None else 0.0) if decaying
+                   else None)
 
 
 def _burst(table, field: str):

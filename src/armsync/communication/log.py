@@ -132,6 +132,12 @@ class CommunicationLog:
                              traffic_mean=float(share.mean()) if share.size else 0.0,
                              traffic_max=float(share.max()) if share.size else 0.0)
         out["leader"]["guarantees"] = self.guarantees
+        # All channels together: every message over rate x duration x channels.
+        n = len(self.channels)
+        out["total"] = dict(channels=n, sent=float(self.sent.sum()),
+                            lost=float(self.lost.sum()),
+                            traffic=float(self.sent.sum() / (self.rate * self.duration * n))
+                            if n and self.duration > 0 else 0.0)
         return out
 
     def per_channel(self) -> list[dict]:
@@ -147,12 +153,16 @@ class CommunicationLog:
 
 
 def network_channels(n_agents: int, senders, receivers, task_dim: int, n_dof: int,
-                     leader_payload: int | None = None) -> tuple[Channel, ...]:
-    """The leader's channel to every agent (x_d: every agent's s_i needs it, eq. (6)), then
-    one channel per edge j -> i carrying s_j (0-based ``senders``/``receivers``)."""
-    lead = tuple(Channel("leader", 0, i + 1, leader_payload or task_dim)
-                 for i in range(n_agents))
-    edges = tuple(Channel("neighbour", int(j) + 1, int(i) + 1, n_dof)
+                     leader_payload: int | None = None, *, leader_receivers=None,
+                     neighbour_payload: int | None = None) -> tuple[Channel, ...]:
+    """The leader's channel to every agent (x_d: every agent's s_i needs it, eq. (6)), or
+    to the 0-based ``leader_receivers`` only (the observer law's leader-connected agents),
+    then one channel per edge j -> i carrying s_j (``neighbour_payload`` numbers: n_dof by
+    default; 0-based ``senders``/``receivers``)."""
+    hearing = range(n_agents) if leader_receivers is None else leader_receivers
+    lead = tuple(Channel("leader", 0, int(i) + 1, leader_payload or task_dim)
+                 for i in hearing)
+    edges = tuple(Channel("neighbour", int(j) + 1, int(i) + 1, neighbour_payload or n_dof)
                   for j, i in zip(np.asarray(senders), np.asarray(receivers), strict=True))
     return lead + edges
 

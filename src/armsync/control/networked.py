@@ -32,7 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync.communication import predictors
-from armsync.communication.bank import DELIVERED, IN_FLIGHT, LOST, Bank, pack, size_of, unpack
+from armsync.communication.bank import Bank, pack, size_of, unpack
+from armsync.communication.bank_log import banks_log
 from armsync.communication.links import RULES, TIME_TOL, Link
 from armsync.communication.theory import derivative_sup, leader_guarantees
 from armsync.communication.log import DEFAULT_RATE, CommunicationLog, network_channels
@@ -400,56 +401,8 @@ def communication_log(law: NetworkedControl, run) -> CommunicationLog:
     channels = network_channels(coupling.n_agents, coupling.senders, coupling.receivers,
                                 run.task_dim, run.n_dof, law.leader.payload_size)
     lead, hear, _ = law.unpack_state(jnp.asarray(run.final_state))
-    duration = run.t_end - run.t0
-    sent, delivered, lost, streamed = [], [], [], []
-    for bank, st in ((law.leader, lead), (law.neighbours, hear)):
-        rule = bank.link.rule
-        seconds = duration if rule == "continuous" else run.work_time if rule == "schedule" \
-            else 0.0
-        count = np.asarray(st["count"])[np.asarray(bank.source)]
-        # Message 0 (the value at t0) counts; a stream counts rate messages a second.
-        n_sent = seconds * law.rate if bank.link.streams else count + 1
-        sent.append(np.broadcast_to(n_sent, (bank.n_channels,)).astype(float))
-        delivered.append(sent[-1] if bank.link.streams
-                         else np.asarray(st["delivered"]) + 1)
-        lost.append(np.zeros(bank.n_channels) if bank.link.streams else np.asarray(st["lost"]))
-        streamed.append(np.full(bank.n_channels, seconds if bank.link.streams else 0.0))
-    messages = _messages(law, run)
-    spacing = [np.full(bank.n_channels, float(bank.link.min_interval)
-                       if bank.link.rule == "event" else np.nan)
-               for bank in (law.leader, law.neighbours)]
     guarantees = None
     if run.desired is not None and run.t1 is not None:
         guarantees = leader_guarantees(law.leader.link, run.desired, (run.t0, run.t1))
-    return CommunicationLog(channels=channels, rate=law.rate, duration=duration, t0=run.t0,
-                            min_interval=np.concatenate(spacing), guarantees=guarantees,
-                            sent=np.concatenate(sent), delivered=np.concatenate(delivered),
-                            lost=np.concatenate(lost), streamed=np.concatenate(streamed),
-                            messages=messages, complete=run.events <= len(run.event_times))
-
-
-def _messages(law: NetworkedControl, run) -> dict:
-    """The logged messages, in time order: ``channel`` (index into the log's channels),
-    ``sent`` [s], ``arrived`` [s] (NaN: lost; inf: still in flight at the end)."""
-    n_lead, n_edge = law.leader.n_channels, law.neighbours.n_channels
-    times = np.asarray(run.event_times, dtype=float)
-    log = np.asarray(run.event_log).reshape(-1, 2 * (n_lead + n_edge))[:len(times)]
-    # The entry is [leader sends, leader arrivals, neighbour sends, neighbour arrivals].
-    sends = np.concatenate([log[:, :n_lead], log[:, 2 * n_lead:2 * n_lead + n_edge]], axis=1)
-    arrivals = np.concatenate([log[:, n_lead:2 * n_lead], log[:, 2 * n_lead + n_edge:]], axis=1)
-    channel, sent, arrived = [], [], []
-    in_flight = {}
-    for k, t in enumerate(times):
-        for c in np.flatnonzero(arrivals[k] > 0):
-            if c in in_flight:
-                arrived[in_flight.pop(c)] = float(t)
-        for c in np.flatnonzero(sends[k] > 0):
-            code = int(sends[k, c])
-            channel.append(int(c))
-            sent.append(float(t))
-            arrived.append(float(t) if code == DELIVERED else np.nan if code == LOST
-                           else np.inf)
-            if code == IN_FLIGHT:
-                in_flight[c] = len(arrived) - 1
-    return dict(channel=np.asarray(channel, dtype=int), sent=np.asarray(sent),
-                arrived=np.asarray(arrived))
+    return banks_log((law.leader, law.neighbours), (lead, hear), channels, law.rate, run,
+                     guarantees)
