@@ -1,8 +1,14 @@
 """Test-session set-up shared by every test module."""
 
 import gc
+import os
 
-import jax
+# One OpenBLAS thread: the scipy references call expm and small solves thousands of times,
+# and the thread pool's start-up costs ~10x the work there (120 us against 11 us for a
+# 3 x 3 expm), more under load. Set before anything imports numpy's BLAS.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import jax  # noqa: E402
 import pytest
 
 from armsync.engine import clear_compiled

@@ -198,7 +198,8 @@ def test_list_prints_the_builtins():
     names = [line.split(":", 1)[0] for line in stdout.splitlines()]
     strategies = ["net-continuous", "net-event", "net-intermittent", "net-lossy", "net-model",
                   "net-paper", "net-periodic", "net-sampled-hold"]
-    assert names == sorted(strategies + ["panda-event", "panda-fig4"]) + BUILTINS
+    assert names == sorted(strategies + ["obs-event", "obs-lossy", "panda-event",
+                                         "panda-fig4"]) + BUILTINS
 
 
 # --- bad input ----------------------------------------------------------------------------
@@ -284,7 +285,8 @@ def test_run_prints_the_traffic_per_kind_of_channel(csv_run):
     (k,) = [i for i, ln in enumerate(lines) if ln.startswith("max ||x_i - x_d||")]
     # law (9) streams x_d and every s_j in work time: 62 % of the 2.5 s (1.55 s a channel).
     assert lines[k + 1] == ("traffic: leader 62 % of the 1 kHz stream (9300 messages, 0 lost),"
-                            " neighbours 62 % (10850 messages, 0 lost)")
+                            " neighbours 62 % (10850 messages, 0 lost);"
+                            " all 13 channels together 62 %")
     comm = read_metrics(out)["communication"]
     assert comm["summary"]["leader"]["channels"] == 6
     assert comm["summary"]["neighbour"]["traffic_mean"] == pytest.approx(0.62, rel=1e-12)
