@@ -91,6 +91,8 @@ def assert_legend_outside(fig: Figure):
 @pytest.mark.parametrize("which", ["finished", "stopped"])
 def test_every_figure_on_finished_and_stopped_runs(runs, what, which):
     result = runs["net" if what == "traffic" and which == "finished" else which]
+    if what == "estimation":  # a per-agent reference of its own (the observer law's C w_i)
+        result = dataclasses.replace(result, reference=result.x.copy())
     fig = plots_run.draw(result, what)
     assert isinstance(fig, Figure)
     title = fig.get_suptitle()
@@ -263,7 +265,7 @@ def test_write_figures_formats_and_choices(finished, tmp_path):
     written = plots_run.write_figures(silent, tmp_path / "all", formats="png", bound=BOUND)
     # traffic (no log) and schedule (all work time, no events) do not apply: skipped
     assert [p.name for p in written] == [f"{name}.png" for name in plots_run.FIGURES
-                                         if name not in ("traffic", "schedule")]
+                                         if name not in ("traffic", "schedule", "estimation")]
     written = plots_run.write_figures(silent, tmp_path / "three", what=["errors", "graph"],
                                       formats=("png", "pdf", "svg"), bound=BOUND)
     assert [p.name for p in written] == ["errors.png", "errors.pdf", "errors.svg",

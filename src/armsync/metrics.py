@@ -1,4 +1,5 @@
-"""Metrics of a run: tracking error after a settling time, effort, communication.
+"""Metrics of a run: tracking error after a settling time, effort, communication, and the
+estimation error of a law whose agents track their own estimate of x_d (observer law).
 
 All maxima and RMS values are over the saved instants (``save_dt`` apart); the effort
 int |u_i|^2 dt is integrated with the state and exact to solver tolerance. The paper's
@@ -110,6 +111,9 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         that need instants after T0 are None when the run stopped before T0.
         ``singular_passages`` lists the passages through det J_i = 0 where nothing watched
         them (:attr:`armsync.result.Result.passages`); ``passages`` per agent counts all.
+        A run with a per-agent reference (:attr:`armsync.result.Result.reference`) adds
+        :func:`estimation_metrics` to each agent and to ``overall``; other runs have
+        exactly the keys above.
     """
     t0, t1 = result.t_span
     if settle_time is None:
@@ -177,9 +181,42 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         singular_passages=[dict(p) for p in result.passages],
         joint_limits=[dict(c) for c in result.joint_limits],
     )
+    estimation = result.estimation_error
+    if estimation is not None:
+        per, total = estimation_metrics(estimation, after)
+        for agent, extra in zip(per_agent, per, strict=True):
+            agent.update(extra)
+        overall.update(total)
     if result.communication is not None:
         out["communication"] = communication_metrics(result.communication)
     return out
+
+
+def estimation_metrics(estimation_error: np.ndarray, after: np.ndarray):
+    """The estimation-error metrics of a run whose agents track their own x_d,i (the
+    observer law's C w_i): per agent ``max_estimation_error_after_t0`` (the largest
+    ||x_d,i - x_d|| [m] over saved instants t >= T0; None when none is) and
+    ``final_estimation_error`` (at the last saved instant); overall the same two over all
+    agents and ``worst_estimation_agent_after_t0`` (1-based). A NaN (a diverged estimate)
+    wins every maximum. Returns (list of per-agent dicts, overall dict).
+
+    Args:
+        estimation_error: (T, N) ||x_d,i(t) - x_d(t)|| [m]
+            (:attr:`armsync.result.Result.estimation_error`).
+        after: (T,) True at the saved instants t >= T0.
+    """
+    e = np.asarray(estimation_error, dtype=float)
+    after = np.asarray(after, dtype=bool)
+    per = [dict(max_estimation_error_after_t0=_max_or_none(e[after, i]),
+                final_estimation_error=float(e[-1, i])) for i in range(e.shape[1])]
+    total = dict(max_estimation_error_after_t0=None, worst_estimation_agent_after_t0=None,
+                 final_estimation_error=float(np.max(e[-1])))
+    if after.any():
+        worst = e[after].max(axis=0)  # (N,), NaN for an agent whose estimate diverged
+        agent = int(np.argmax(np.isnan(worst)) if np.isnan(worst).any() else np.argmax(worst))
+        total.update(max_estimation_error_after_t0=float(np.max(worst)),
+                     worst_estimation_agent_after_t0=agent + 1)
+    return per, total
 
 
 def communication_metrics(log) -> dict:

@@ -34,6 +34,10 @@ PINNED_HALO = "gold"
 WORK_COLOR, EVENT_COLOR = "0.55", "C0"
 LEADER_STYLE, NEIGHBOUR_STYLE = "-", "--"
 MAX_CHANNEL_TICKS = 30  # more channels than this: label every k-th row of the raster
+# A sender's channels that send at the same instants (agent j's w_j to all its out-neighbours
+# under one event rule) have the same cumulative curve: each is drawn wider by this [pt] per
+# later channel it coincides with (up to MAX_CASINGS), so the ones below show as a casing.
+COUNT_LW, CASING_LW, MAX_CASINGS = 1.1, 1.4, 4
 
 
 def edges_of(result: Result, edges) -> list[tuple[int, int]]:
@@ -170,11 +174,15 @@ def schedule_applies(result: Result) -> bool:
 @of_a_run
 def plot_traffic(result: Result, path=None, *, title=None, labels=None):
     """The ``traffic`` figure, for a run with a communication log: top, an event raster
-    (one row per channel, a tick per message sent, a red 'x' per message lost, a bar where
-    a channel streamed, in work time for law (9)); bottom, the cumulative messages per
+    (one row per channel, labelled with its sender, receiving agent and messages sent; a
+    tick per message sent, a red 'x' per message lost, a bar where a channel streamed, in
+    work time for law (9)); bottom, the cumulative messages per
     channel (log axis), coloured by the receiving agent, solid from the leader and dashed
-    between agents. A streamed second counts as the log's ``rate`` messages, and the first
-    message of each channel (at t0, counted by the log, not listed) is included. A
+    between agents; a curve that coincides with later channels' (one sender's messages to
+    several agents) is drawn wider, so theirs do not hide it. A streamed second counts as the log's ``rate`` messages, and the first
+    message of each channel (at t0, counted by the log, not listed) is included. Only the
+    log's channels are drawn: under the observer law the leader has channels to some
+    agents only, and those carry its exosystem state w (the neighbours' carry w_j). A
     ValueError for a run without a log. The Figure, or the path written."""
     log = result.communication
     if log is None:
@@ -218,22 +226,27 @@ def plot_traffic(result: Result, path=None, *, title=None, labels=None):
                       ls=LEADER_STYLE if ch.kind == "leader" else NEIGHBOUR_STYLE, lw=1.1)
         if mine.any() or unlisted[c]:
             times = sent[mine]
+            order = np.sort(times)
+            same_later = sum(1 for k in range(c + 1, len(channels))
+                             if streamed[k] == 0 and unlisted[k] == unlisted[c]
+                             and np.array_equal(np.sort(sent[channel == k]), order))
             ax_r.plot(times, np.full(times.size, row), "|", color=color, ms=7, mew=1.2)
             lost = mine & np.isnan(arrived)
             ax_r.plot(sent[lost], np.full(int(lost.sum()), row), "x", color="red", ms=5)
-            order = np.sort(times)
             steps_t = np.concatenate([[t[0]], order, [t[-1]]])
             steps_n = unlisted[c] + np.concatenate([[0], np.arange(1, order.size + 1),
                                                      [order.size]])
             ax_c.step(steps_t, np.where(steps_n > 0, steps_n, np.nan), where="post",
-                      color=color, lw=1.1,
+                      color=color, lw=COUNT_LW + CASING_LW * min(same_later, MAX_CASINGS),
                       ls=LEADER_STYLE if ch.kind == "leader" else NEIGHBOUR_STYLE)
     ticks = list(range(len(channels)))
     every = max(1, -(-len(channels) // MAX_CHANNEL_TICKS))
-    ax_r.set_yticks(ticks[::every], [_channel_name(ch) for ch in channels][::-1][::every],
-                    fontsize="x-small")
+    # Each row says how many messages its channel sent (the log's exact count, message 0
+    # included): a channel that sent only message 0 at t0 has no tick to show it.
+    rows = [f"{_channel_name(ch)} ({float(n):.0f})" for ch, n in zip(channels, log.sent)]
+    ax_r.set_yticks(ticks[::every], rows[::-1][::every], fontsize="x-small")
     ax_r.set_ylim(-0.7, len(channels) - 0.3)
-    ax_r.set_ylabel("channel (sender → agent)")
+    ax_r.set_ylabel("channel (sender → agent, messages)")
     ax_r.set_title("messages sent per channel", fontsize="small")
     ax_c.set_yscale("log")
     ax_c.set_ylabel("messages sent (cumulative)")
@@ -243,8 +256,11 @@ def plot_traffic(result: Result, path=None, *, title=None, labels=None):
     ax_c.grid(True, axis="y", alpha=0.3)
     time_axis(ax_c, result)
     receivers = sorted({ch.receiver for ch in channels})
-    handles = [Line2D([], [], color="0.3", ls=LEADER_STYLE, label=r"from the leader ($x_d$)"),
-               Line2D([], [], color="0.3", ls=NEIGHBOUR_STYLE, label=r"from a neighbour ($s_j$)"),
+    leader_payload, neighbour_payload = payload_symbols(result)
+    handles = [Line2D([], [], color="0.3", ls=LEADER_STYLE,
+                      label=f"from the leader (${leader_payload}$)"),
+               Line2D([], [], color="0.3", ls=NEIGHBOUR_STYLE,
+                      label=f"from a neighbour (${neighbour_payload}$)"),
                Line2D([], [], ls="", marker="|", ms=8, color="0.3", label="message sent"),
                Line2D([], [], ls="", marker="x", color="red", label="message lost")]
     if (streamed > 0).any():
@@ -258,5 +274,15 @@ def plot_traffic(result: Result, path=None, *, title=None, labels=None):
     return save_figure(fig, path)
 
 
+def payload_symbols(result: Result) -> tuple[str, str]:
+    """What the leader's and a neighbour's channels carry, as TeX symbols: w (the leader's
+    exosystem state) and w_j (a neighbour's estimate of it) under the observer law, x_d
+    and s_j otherwise (law (9) and its networked variants)."""
+    if (result.metadata or {}).get("law") == "observer":
+        return "w", "w_j"
+    return "x_d", "s_j"
+
+
 def _channel_name(ch) -> str:
-    return f"{'x_d' if ch.sender == 0 else ch.sender} → {ch.receiver}"
+    """'leader → 3' or '2 → 3' (sender → receiving agent), as the log names it."""
+    return f"{'leader' if ch.sender == 0 else ch.sender} → {ch.receiver}"

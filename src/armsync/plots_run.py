@@ -10,6 +10,8 @@ Figure when ``path`` is None (else writes the file and returns its path):
 ``torques``        pinning and coupling torque norms per agent (``pinned=``)
 ``joints``         joint angles per agent
 ``paths``          x_i(t) against x_d(t) and the path in the plane (or in 3-D)
+``estimation``     ||C w_i - x_d|| per agent, linear and log, for a run with a per-agent
+                   reference (the observer law) (``settle_time=``)
 ``graph``          the digraph, pinned agents and the leader (``edges=``, ``pinned=``)
 ``schedule``       the work/rest timeline and the law's events
 ``traffic``        messages per channel: raster and cumulative counts
@@ -34,6 +36,7 @@ FIGURES = {
     "torques": plots_signals.plot_torques,
     "joints": plots_signals.plot_joints,
     "paths": plots_paths.plot_task_paths,
+    "estimation": plots_signals.plot_estimation,
     "graph": plots_network.plot_graph,
     "schedule": plots_network.plot_schedule,
     "traffic": plots_network.plot_traffic,
@@ -42,7 +45,7 @@ FIGURES = {
 
 def why_not(result: Result, what: str, **options) -> str | None:
     """Why figure ``what`` does not apply to ``result`` (None: it does)."""
-    needs_trajectory = ("torques", "joints", "paths")
+    needs_trajectory = ("torques", "joints", "paths", "estimation")
     if what in needs_trajectory and not result.has_trajectory:
         return "needs the trajectory; this run saved metrics only (save = \"metrics\")"
     if what == "graph" and options.get("edges") is None \
@@ -50,6 +53,10 @@ def why_not(result: Result, what: str, **options) -> str | None:
         return "needs the edges: the run's metadata has none (pass edges=[[from, to], ...])"
     if what == "schedule" and not plots_network.schedule_applies(result):
         return "the law is not switched by work/rest and has no events: nothing to time"
+    if what == "estimation" and result.reference is None:
+        return ("needs a per-agent reference (result.reference): in this run every agent "
+                "tracks the true x_d; laws that give each agent its own estimate of x_d "
+                "(law = \"observer\") save it")
     if what == "traffic" and result.communication is None:
         return "needs a communication log; this run has none"
     return None

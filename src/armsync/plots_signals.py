@@ -1,6 +1,7 @@
 """Time series of a run beside the tracking errors (:func:`armsync.plots.plot_error_panels`):
 |det J_i| with the singular watch and the unwatched passages through det J_i = 0, the
-pinning and coupling torques, and the joint angles.
+pinning and coupling torques, the joint angles, and the estimation errors of a law whose
+agents track their own estimate of x_d (the observer law's C w_i).
 
 As everywhere in the figure modules: each function returns the Figure when ``path`` is
 None, else writes the file (PNG, PDF or SVG by its suffix) and returns its path; the time
@@ -18,12 +19,14 @@ from armsync.plots import (
     agent_color,
     agent_labels,
     log_axis,
+    mark_settle,
     mark_stop,
     new_figure,
     of_a_run,
     outside_legend,
     save_figure,
     set_title,
+    settle_time_of,
     shade_intermittent,
     time_axis,
 )
@@ -158,4 +161,59 @@ def plot_joints(result: Result, path=None, *, title=None, labels=None):
     time_axis(axes[-1], result)
     outside_legend(fig, axes[0].get_legend_handles_labels()[0])
     set_title(fig, result, title, "Joint angles")
+    return save_figure(fig, path)
+
+
+def estimation_label(result: Result) -> str:
+    """The y label of the estimation errors: ||C w_i - x_d|| under the observer law (its
+    estimate w_i of the leader's exosystem state), ||x_d,i - x_d|| for another law that
+    gives each agent its own x_d."""
+    if (result.metadata or {}).get("law") == "observer":
+        return r"$\|C w_i(t) - x_d(t)\|$ [m]"
+    return r"$\|x_{d,i}(t) - x_d(t)\|$ [m]"
+
+
+def draw_estimation_errors(ax, result: Result, *, log: bool, labels=None,
+                           settle_time=None) -> list:
+    """One axes of per-agent estimation errors ||x_d,i(t) - x_d(t)||
+    (:attr:`armsync.result.Result.estimation_error`), as
+    :func:`armsync.plots.draw_errors` draws the tracking errors: work time shaded for an
+    intermittent law, T0 and the stop marked. Returns the legend handles."""
+    error = result.estimation_error
+    shade_intermittent(ax, result)
+    for i, label in enumerate(agent_labels(result, labels)):
+        ax.plot(result.t, np.maximum(error[:, i], LOG_FLOOR) if log else error[:, i],
+                lw=1.2, color=agent_color(i), label=label)
+    settle = mark_settle(ax, result, settle_time_of(result, settle_time))
+    mark_stop(ax, result)
+    if log:
+        log_axis(ax, error)
+    else:
+        ax.set_ylim(bottom=0)
+    time_axis(ax, result)
+    ax.set_ylabel(estimation_label(result))
+    ax.grid(True, alpha=0.3)
+    return ax.get_legend_handles_labels()[0] + ([] if settle is None else [settle])
+
+
+@of_a_run
+def plot_estimation(result: Result, path=None, *, title=None, labels=None, settle_time=None):
+    """The ``estimation`` figure: the estimation error ||C w_i(t) - x_d(t)|| of each agent
+    (how far the x_d it tracks, ``result.reference``, is from the leader's) on a linear
+    (left) and a log (right) axis, T0 (``settle_time``, default ``metadata["settle_time"]``)
+    and the stop marked. A ValueError for a run without a per-agent reference. The
+    Figure, or the path written."""
+    if result.estimation_error is None:
+        raise ValueError("estimation: this run has no per-agent reference (result.reference "
+                         "is None): every agent tracks the true x_d; laws that give each "
+                         "agent its own estimate (law = \"observer\") save it")
+    fig, axes = new_figure(1, 2, figsize=(11.5, 4.2))
+    handles = []
+    for ax, log in zip(axes, (False, True)):
+        handles = draw_estimation_errors(ax, result, log=log, labels=labels,
+                                         settle_time=settle_time)
+        ax.set_title("log scale" if log else "linear scale", fontsize="small")
+    axes[1].sharex(axes[0])
+    outside_legend(fig, handles)
+    set_title(fig, result, title, "Estimation errors")
     return save_figure(fig, path)

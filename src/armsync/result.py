@@ -68,6 +68,10 @@ class Result:
         joint_limits: joints that left their (URDF) limits, first crossing of each
             (:func:`armsync.joint_limits.joint_limit_crossings`); empty for arms without
             limits.
+        reference: (T, N, m) the x_d each agent tracks, where the law gives every agent
+            its own (its estimate C w_i of the leader's exosystem state under the observer
+            law, :meth:`armsync.control.base.AbstractLaw.reference`); None: every agent
+            tracks the true x_d.
         communication: what crossed the network, per channel
             (:class:`armsync.communication.log.CommunicationLog`), or None if the law does
             not say.
@@ -95,6 +99,7 @@ class Result:
     passage_counts: np.ndarray | None = None
     law_events: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     communication: object | None = None
+    reference: np.ndarray | None = None
     joint_limits: list = dataclasses.field(default_factory=list)
 
     def __post_init__(self):
@@ -112,6 +117,15 @@ class Result:
         if self.x is None:
             return self.tracking_error
         return np.linalg.norm(self.x - self.xd[:, None, :], axis=-1)
+
+    @property
+    def estimation_error(self) -> np.ndarray | None:
+        """(T, N) estimation errors ||reference_i - x_d|| [m]: how far the x_d each agent
+        tracks (C w_i under the observer law) is from the true x_d; None for a run without
+        a per-agent reference (every agent tracks the true x_d)."""
+        if self.reference is None or self.xd is None:
+            return None
+        return np.linalg.norm(self.reference - self.xd[:, None, :], axis=-1)
 
     @property
     def n_agents(self) -> int:
@@ -167,6 +181,10 @@ class Result:
                 coupling=(tnj, self.coupling, {"units": "N m",
                                                "long_name": "coupling torque of agent i"}),
             )
+            if self.reference is not None:
+                data["reference"] = (("time", "agent", "task"), self.reference, {
+                    "units": "m", "long_name": "reference x_d,i that agent i tracks (its "
+                                               "estimate C w_i of the leader's x_d)"})
         _add_passages(self, coords, data)
         coords["law_event"] = np.arange(1, len(self.law_events) + 1)
         data["law_event_t"] = (("law_event",), np.asarray(self.law_events, dtype=float),
@@ -227,8 +245,10 @@ class Result:
         """:meth:`to_dataframe` as CSV, written atomically. Long format: ``t, agent,
         x_1..x_m, xd_1..xd_m, error, work`` (the first columns as before ``work`` was
         added); wide: ``t, work, xd_k`` and per agent i ``x_i_k, q_i_j, dq_i_j, u_i_j,
-        coupling_i_j, error_i``. Floats are written in full (repr), so they read back
-        exactly."""
+        coupling_i_j, error_i``. A run with a per-agent reference (:attr:`reference`) adds
+        ``reference_k`` after ``xd_k`` and ``estimation_error`` after ``error`` (long),
+        ``reference_i_k`` after ``x_i_k`` and ``estimation_error_i`` after ``error_i``
+        (wide). Floats are written in full (repr), so they read back exactly."""
         table = self.to_dataframe(wide=wide)
         return atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
 
@@ -245,7 +265,8 @@ class Result:
 
     def _repr_html_(self) -> str:
         """A notebook's summary: status, horizon, agents, the worst error after T0 (when the
-        metadata give settle_time) and the traffic (when the law logs it)."""
+        metadata give settle_time; the worst estimation error too for a run with a per-agent
+        reference) and the traffic (when the law logs it)."""
         m = self.metadata
         rows = [("status", f"{self.status.code}: {self.status.message} "
                            f"(t = {self.status.t:.6g} s)"),
@@ -257,10 +278,14 @@ class Result:
         if settle is not None:
             after = self.t >= settle
             if after.any():
-                err = self.error[after]
-                agent = int(np.unravel_index(np.argmax(err), err.shape)[1]) + 1
-                rows.append(("worst error after T0", f"{float(np.max(err)):.4g} m (agent "
-                                                     f"{agent}, t >= {settle:g} s)"))
+                worst = [("worst error after T0", self.error)]
+                if self.estimation_error is not None:
+                    worst.append(("worst estimation error after T0", self.estimation_error))
+                for label, values in worst:
+                    err = values[after]
+                    agent = int(np.unravel_index(np.argmax(err), err.shape)[1]) + 1
+                    rows.append((label, f"{float(np.max(err)):.4g} m (agent {agent}, "
+                                        f"t >= {settle:g} s)"))
             else:
                 rows.append(("worst error after T0", f"none: the run stopped before "
                                                      f"T0 = {settle:g} s"))

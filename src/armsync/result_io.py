@@ -46,7 +46,8 @@ def load_result(path) -> Result:
     """The :class:`Result` saved at ``path`` (a run folder holding result.nc, or a .nc file
     written by :meth:`Result.save_netcdf`), every field as it was written: arrays, status,
     t_span, work_fraction, solver/stats/timings/metadata, passages, passage_counts,
-    law_events, joint_limits and the communication log. A metrics-only run
+    law_events, joint_limits, the per-agent reference (when the run has one) and the
+    communication log. A metrics-only run
     (``save = "metrics"``) comes back with ``tracking_error`` and no trajectory.
 
     Raises ArmsyncError naming the path when it is missing or not an armsync result.
@@ -76,6 +77,8 @@ def result_from_dataset(ds) -> Result:
     series = {}
     if "q" in ds:
         series = {name: ds[name].values for name in ("q", "dq", "x", "xd", "u", "coupling")}
+        if "reference" in ds:
+            series["reference"] = ds["reference"].values
     else:
         series = dict(tracking_error=ds["error"].values)
     return Result(
@@ -168,12 +171,19 @@ def result_dataframe(result: Result, *, wide: bool = False):
     xd_1..xd_m, error, work`` (work 1/0). Wide: one row per saved instant, columns ``t,
     work, xd_1..xd_m`` then per agent i ``x_i_k`` (k = 1..m), ``q_i_j``, ``dq_i_j``,
     ``u_i_j``, ``coupling_i_j`` (j = 1..n) and ``error_i``. Units: s, m, rad, rad/s, N m.
+
+    A run with a per-agent reference (:attr:`Result.reference`, the x_d,i = C w_i each
+    agent tracks) has, beside the task-space signals, ``reference_1..reference_m`` after
+    ``xd_m`` and ``estimation_error`` (||x_d,i - x_d|| [m]) after ``error`` in the long
+    table; ``reference_i_k`` after ``x_i_k`` and ``estimation_error_i`` after ``error_i``
+    in the wide one. Runs without it have exactly the columns above.
     """
     import pandas as pd
 
     n_t, n_agents, n_dof = result.q.shape
     m = result.x.shape[-1]
     err = result.error
+    reference, estimation = result.reference, result.estimation_error
     work = result.work.astype(np.int8)
     if not wide:
         columns = {"t": np.repeat(result.t, n_agents),
@@ -182,7 +192,12 @@ def result_dataframe(result: Result, *, wide: bool = False):
             columns[f"x_{k + 1}"] = result.x[:, :, k].reshape(-1)
         for k in range(m):
             columns[f"xd_{k + 1}"] = np.repeat(result.xd[:, k], n_agents)
+        if reference is not None:
+            for k in range(m):
+                columns[f"reference_{k + 1}"] = reference[:, :, k].reshape(-1)
         columns["error"] = err.reshape(-1)
+        if estimation is not None:
+            columns["estimation_error"] = estimation.reshape(-1)
         columns["work"] = np.repeat(work, n_agents)
         return pd.DataFrame(columns)
     columns = {"t": result.t, "work": work}
@@ -191,25 +206,33 @@ def result_dataframe(result: Result, *, wide: bool = False):
     for i in range(n_agents):
         for k in range(m):
             columns[f"x_{i + 1}_{k + 1}"] = result.x[:, i, k]
+        if reference is not None:
+            for k in range(m):
+                columns[f"reference_{i + 1}_{k + 1}"] = reference[:, i, k]
         for name in ("q", "dq", "u", "coupling"):
             values = getattr(result, name)
             for j in range(n_dof):
                 columns[f"{name}_{i + 1}_{j + 1}"] = values[:, i, j]
         columns[f"error_{i + 1}"] = err[:, i]
+        if estimation is not None:
+            columns[f"estimation_error_{i + 1}"] = estimation[:, i]
     return pd.DataFrame(columns)
 
 
 def mat_contents(result: Result) -> dict:
     """What :meth:`Result.save_mat` writes, MATLAB variable by variable: the arrays (t, q,
     dq, x, xd, u, coupling, error, effort, manipulability, work, tracking_error,
-    passage_counts, law_events; those a run lacks are left out), the status fields
+    passage_counts, law_events, and for a run with a per-agent reference ``reference``
+    (T x N x m) and ``estimation_error`` (T x N); those a run lacks are left out), the
+    status fields
     (``status``, ``status_message``, ``status_t``, ``status_agent``: -1 for none),
     ``t_span``, ``work_fraction`` and, as JSON text, solver, stats, timings, metadata,
     passages, joint_limits and communication (its summary, channels and messages)."""
     out = dict(t=result.t, error=result.error, effort=result.effort,
                manipulability=result.manipulability, work=result.work.astype(np.uint8),
                law_events=np.asarray(result.law_events, dtype=float))
-    for name in ("q", "dq", "x", "xd", "u", "coupling", "tracking_error", "passage_counts"):
+    for name in ("q", "dq", "x", "xd", "u", "coupling", "tracking_error", "passage_counts",
+                 "reference", "estimation_error"):
         value = getattr(result, name)
         if value is not None:
             out[name] = np.asarray(value)

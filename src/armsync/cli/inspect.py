@@ -52,7 +52,8 @@ armsync plot out/net --what traffic,graph --out out/net/pub""")
     plot.add_argument("run", metavar="RUN", help="a folder written by `armsync run`")
     plot.add_argument("--what", type=_names, metavar="NAMES",
                       help="comma-separated figures (default: all that apply): errors, "
-                           "manipulability, torques, joints, paths, graph, schedule, traffic")
+                           "manipulability, torques, joints, paths, estimation, graph, schedule, "
+                           "traffic")
     plot.add_argument("--format", type=_formats, default=("png", "pdf"), metavar="FORMATS",
                       help="comma-separated: png, pdf, svg (default png,pdf)")
     plot.add_argument("--out", help="folder of the figures (default RUN/figures)")
@@ -173,6 +174,9 @@ def _cmd_init(args) -> int:
 
 
 def _cmd_show(args) -> int:
+    import numpy as np
+
+    from armsync.control import LAW_KINDS
     from armsync.scenario import load_scenario
 
     s = load_scenario(args.scenario)
@@ -209,16 +213,26 @@ def _cmd_show(args) -> int:
     print(f"{s.name}: {s.description}\n  source: {s.source}")
     print(f"  horizon [{t0:g}, {t1:g}] s, saved every {s.save_dt:g} s, T0 = {s.settle_time:g} s")
     print("agents:")
+    hears = LAW_KINDS[s.control.law].FEEDBACK_EVERY_AGENT  # pinned: a leader channel
     for a in info["agents"]:
-        pin = f"pinned, k = {a['k']:g}" if a["pinned"] else "not pinned"
+        if hears:
+            pin = (f"{'leader channel' if a['pinned'] else 'no leader channel'}, "
+                   f"k = {a['k']:g}")
+        else:
+            pin = f"pinned, k = {a['k']:g}" if a["pinned"] else "not pinned"
         print(f"  {a['agent']}: {a['robot']} ({a['n_dof']} joints), q0 = {a['q0']}, "
               f"dq0 = {a['dq0']}, {pin}")
     g = info["graph"]
     print("graph:")
     for key, value in g.items():
         print(f"  {key}: {value}")
-    print(f"desired: x_d(t) = ({', '.join(info['desired']['x'])})"
-          + (f", params {info['desired']['params']}" if info["desired"]["params"] else ""))
+    if hasattr(s.desired, "S"):  # the leader's exosystem
+        print(f"desired: exosystem w' = S w, x_d = C w, w in R^{s.desired.state_dim}, "
+              f"w(t0) = {np.asarray(s.desired.w0).tolist()}")
+    else:
+        print(f"desired: x_d(t) = ({', '.join(info['desired']['x'])})"
+              + (f", params {info['desired']['params']}" if info["desired"]["params"]
+                 else ""))
     print("schedule:")
     for key, value in info["schedule"].items():
         print(f"  {key}: {value}")

@@ -64,7 +64,8 @@ armsync report out/paper --out out/paper/report.html""")
     rep.add_argument("--quiet", action="store_true", help="no progress bars (the default)")
 
     des = add_command(
-        sub, "design", help="Theorem 4.1: bounds, conditions, synthesis of gains and pinning",
+        sub, "design", help="Theorem 4.1: bounds, conditions, synthesis of gains and pinning "
+                            "(law = 'observer': also the observer's convergence and bound)",
         func=_cmd_design, exits=False, examples="""
 armsync design paper-fig4
 armsync design paper-fig5 --synthesize k --c-max 1000 --k-max 5000 --out out/d5""")
@@ -212,6 +213,10 @@ def _cmd_run(args) -> int:
           f"{'n/a (stopped before T0)' if err is None else f'{err:.4g} m'}; "
           f"final {o['final_error']:.4g} m; effort {o['control_effort']:.4g}"
           + _work_share(metrics))
+    if o.get("max_estimation_error_after_t0") is not None:  # each agent's own x_d estimate
+        print(f"max ||x^_d,i - x_d|| (estimate) for t >= {settle:g} s: "
+              f"{o['max_estimation_error_after_t0']:.4g} m (agent "
+              f"{o['worst_estimation_agent_after_t0']})")
     comm = metrics.get("communication")
     print(format_traffic(None if comm is None else comm["summary"]))
     names = [Path(p).name for p in metrics["files"].values()]

@@ -134,8 +134,9 @@ def _animation(result: Result, arms, arms_reason, frames: int, dpi: float):
 
 def metric_rows(metrics: dict, result: Result | None = None) -> list[dict]:
     """``{"label", "value"}`` rows of a run's metrics.json (``compute_metrics`` plus what
-    ``write_run`` adds): status, errors after T0, final error, effort, transmission,
-    traffic, passages, joint limits, solver and timings."""
+    ``write_run`` adds): status, errors after T0, final error, the estimation errors (a run
+    with a per-agent reference), effort, transmission, traffic, passages, joint limits,
+    solver and timings."""
     from armsync.joint_limits import format_joint_limits
     from armsync.report.run_outputs import format_traffic
 
@@ -163,6 +164,11 @@ def metric_rows(metrics: dict, result: Result | None = None) -> list[dict]:
     add("max error after T0, rest time", _metres(o.get("max_error_after_t0_rest")))
     add("RMS error after T0", _metres(o.get("rms_error_after_t0")))
     add("final error", _metres(o.get("final_error")))
+    if "max_estimation_error_after_t0" in o:  # a law whose agents track their own x_d
+        worst = o.get("worst_estimation_agent_after_t0")
+        add("max estimation error after T0", _metres(o["max_estimation_error_after_t0"])
+            + ("" if worst is None else f" (agent {worst})"))
+        add("final estimation error", _metres(o.get("final_estimation_error")))
     add("control effort (Σ ∫ |u_i|² dt)", number(o.get("control_effort")))
     low = o.get("min_manipulability_agent")
     add("min |det J|", number(o.get("min_manipulability"))
@@ -201,16 +207,24 @@ AGENT_COLUMNS = (("max_error_after_t0", "max error after T0 [m]"),
                  ("control_effort", "effort"),
                  ("min_manipulability", "min |det J|"),
                  ("passages", "passages"))
+# Shown only for a run with a per-agent reference (the observer law's C w_i).
+ESTIMATION_COLUMNS = (("max_estimation_error_after_t0", "estimation error after T0 [m]"),
+                      ("final_estimation_error", "final estimation error [m]"))
 
 
 def agent_table(metrics: dict, pinned=None) -> dict:
-    """``{"header", "rows"}``: one row per agent of metrics.json (pinned agents marked)."""
+    """``{"header", "rows"}``: one row per agent of metrics.json (pinned agents marked;
+    the estimation errors too when the run has them)."""
     pinned = set(pinned or metrics.get("pinned") or [])
-    header = ["agent"] + [label for _, label in AGENT_COLUMNS]
+    agents = metrics.get("agents", [])
+    columns = AGENT_COLUMNS
+    if agents and "max_estimation_error_after_t0" in agents[0]:
+        columns = AGENT_COLUMNS[:5] + ESTIMATION_COLUMNS + AGENT_COLUMNS[5:]
+    header = ["agent"] + [label for _, label in columns]
     rows = []
-    for a in metrics.get("agents", []):
+    for a in agents:
         name = f"{a['agent']}" + (" (pinned)" if a["agent"] in pinned else "")
-        rows.append([name] + [number(a.get(key)) for key, _ in AGENT_COLUMNS])
+        rows.append([name] + [number(a.get(key)) for key, _ in columns])
     return dict(header=header, rows=rows)
 
 

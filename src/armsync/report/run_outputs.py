@@ -74,6 +74,10 @@ def format_traffic(summary: dict | None) -> str:
         parts.append(f"{text} ({format_count(k['sent'])} messages, "
                      f"{format_count(k['lost'])} lost)")
     line = "traffic: " + ", ".join(parts)
+    total = summary.get("total")
+    if total and total.get("channels"):
+        line += (f"; all {total['channels']} channels together "
+                 f"{format_percent(total['traffic'])} %")
     if not summary.get("complete", True):
         line += " (the message log is incomplete: counts are exact, the list is cut)"
     return line

@@ -14,9 +14,10 @@ from armsync.scenario import build_network
 from armsync.scenario.schema import Scenario
 
 # Per-run columns from the communication log (batches whose law gives one): traffic_mean
-# (share of the reference stream), messages sent and lost, of each kind of channel.
+# (share of the reference stream), messages sent and lost, of each kind of channel, and the
+# traffic of all channels together.
 TRAFFIC_COLUMNS = ("leader_traffic", "neighbour_traffic", "leader_sent", "leader_lost",
-                   "neighbour_sent", "neighbour_lost")
+                   "neighbour_sent", "neighbour_lost", "total_traffic")
 
 
 def chunk_metrics(scenario: Scenario, batch, variation: Variation) -> dict[str, np.ndarray]:
@@ -67,7 +68,8 @@ def traffic_columns(communication) -> dict[str, np.ndarray]:
                 neighbour_traffic=column("neighbour", "traffic_mean"),
                 leader_sent=column("leader", "sent"), leader_lost=column("leader", "lost"),
                 neighbour_sent=column("neighbour", "sent"),
-                neighbour_lost=column("neighbour", "lost"))
+                neighbour_lost=column("neighbour", "lost"),
+                total_traffic=column("total", "traffic"))
 
 
 def _errors_from_states(scenario: Scenario, batch, variation: Variation):
