@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync.desired import Trajectory
+from armsync.exosystem import Exosystem
 from armsync.errors import DesignError, RobotError
 from armsync.robots import AbstractArm, unstack_arm
 
@@ -70,11 +71,11 @@ def check_square(arm: AbstractArm, caller: str, field: str = "arm"):
 
 
 def check_desired(desired, arm: AbstractArm):
-    """Raise :class:`DesignError` unless ``desired`` is a Trajectory in the task space of
-    ``arm``."""
-    if not isinstance(desired, Trajectory):
+    """Raise :class:`DesignError` unless ``desired`` is a Trajectory (or the leader's
+    exosystem, which has its interface) in the task space of ``arm``."""
+    if not isinstance(desired, (Trajectory, Exosystem)):
         raise DesignError(f"desired = {type(desired).__name__}: expected an "
-                          "armsync.desired.Trajectory")
+                          "armsync.desired.Trajectory or an armsync.exosystem.Exosystem")
     if desired.dim != arm.task_dim:
         raise DesignError(f"desired.dim = {desired.dim}: expected {arm.task_dim}, the task "
                           f"dimension of the arm (task {arm.task_name!r})")

@@ -85,6 +85,11 @@ def design_workflow(
     """
     if synthesize is not None and synthesize not in OBJECTIVES:
         raise DesignError(f"synthesize = {synthesize!r}: expected one of {', '.join(OBJECTIVES)}")
+    if synthesize is not None and inputs.observer is not None:
+        # The synthesis chooses c and the pinned agents' k of law (9); the observer law has
+        # c = 0 and its pinned agents are the leader channels, so its result means nothing.
+        raise DesignError(f"synthesize = {synthesize!r}: not for law = {inputs.law!r} (no "
+                          "coupling through s_j, control.pinned are the leader channels)")
     eps = inputs.eps if eps is None else float(eps)
     rho = inputs.rho if rho is None else float(rho)
     if not (math.isfinite(eps) and eps > 0):
@@ -154,7 +159,8 @@ def design_workflow(
         law=inputs.law, schedule=inputs.schedule.summary(t0, t1), robots=tuple(robots),
         network_bounds=network, delta=delta, checks=tuple(checks), printed_figures=figures,
         longest_rest=rest, synthesis=synthesis,
-        timings=DesignTimings(bounds_s=bounds_s, delta_s=delta_s, synthesis_s=synthesis_s))
+        timings=DesignTimings(bounds_s=bounds_s, delta_s=delta_s, synthesis_s=synthesis_s),
+        observer=inputs.observer, theorem_scope=inputs.theorem_scope)
 
 
 # --- bounds and delta --------------------------------------------------------------------

@@ -98,6 +98,10 @@ class DesignInputs:
     printed: Mapping[str, float] = dataclasses.field(default_factory=dict)
     figure_meanings: Mapping[str, str] = dataclasses.field(default_factory=dict)
     q0: np.ndarray | None = None
+    # law = "observer": its convergence analysis (armsync.design.observer.ObserverAnalysis)
+    # and what the Theorem 4.1 checks then cover (``theorem_scope``, printed above them).
+    observer: Any = None
+    theorem_scope: str | None = None
 
     @property
     def n_agents(self) -> int:
@@ -382,7 +386,8 @@ class DesignReport:
     """The design report of a network: bounds, delta, checks, figures, rest, synthesis.
 
     ``printed_figures`` is None when no figures were printed; ``longest_rest`` None under
-    continuous control (omega1 = inf); ``synthesis`` None when nothing was synthesised.
+    continuous control (omega1 = inf); ``synthesis`` None when nothing was synthesised;
+    ``observer`` None unless the law is the observer.
     """
 
     scenario: str
@@ -400,12 +405,17 @@ class DesignReport:
     longest_rest: dict | None
     synthesis: SynthesisOutcome | None
     timings: DesignTimings
+    # law = "observer" (see DesignInputs): the observer analysis and the checks' scope.
+    observer: Any = None
+    theorem_scope: str | None = None
 
     def to_dict(self) -> dict:
         """The JSON-safe dict ``armsync design`` saves (the synthesised scenario as is)."""
         out: dict = dict(scenario=self.scenario, source=self.source, eps=self.eps,
                          omega1=self.omega1, omega2=self.omega2, law=self.law,
                          schedule=self.schedule)
+        if self.theorem_scope is not None:
+            out["theorem_scope"] = self.theorem_scope
         out["robots"] = {r.robot: r.to_dict() for r in self.robots}
         out["network_bounds"] = self.network_bounds.to_dict()
         out["delta"] = self.delta.to_dict()
@@ -416,5 +426,7 @@ class DesignReport:
             out["longest_rest"] = self.longest_rest
         if self.synthesis is not None:
             out["synthesis"] = self.synthesis.to_dict()
+        if self.observer is not None:
+            out["observer"] = self.observer.to_dict()
         out["timings"] = self.timings.to_dict()
         return out

@@ -15,11 +15,19 @@ writes the report.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from armsync.design.observer import observer_analysis_of
+from armsync.design.observer_run import (
+    decaying_threshold,
+    format_observer,
+    initial_estimate_error,
+    measured_estimation_error,
+)
 from armsync.design.synthesis_run import unbounded_delta
 from armsync.design.workflow import OBJECTIVES, PRINTED_DIGIT_UNITS, design_workflow
 from armsync.design.workflow_types import (
@@ -73,6 +81,7 @@ def design_scenario_report(
     """The design report of a scenario, typed (:meth:`DesignReport.to_dict` is
     :func:`design_scenario`'s dict)."""
     variants: dict[str, Scenario] = {}
+    own_runs: list[Result] = []  # the scenario's own runs (law = "observer": vs its bound)
 
     def make_variant(design: DesignGains) -> Scenario:
         """The scenario with the synthesised gains (what `armsync run` reads back)."""
@@ -88,26 +97,51 @@ def design_scenario_report(
             sc = variants[design.name] if design.name in variants else make_variant(design)
         if inverse != sc.control.inverse:
             sc = sc.with_inverse(inverse)
-        return run_scenario(sc)
+        result = run_scenario(sc)
+        if design is None:
+            own_runs.append(result)
+        return result
 
-    return design_workflow(
+    report = design_workflow(
         design_inputs(scenario), eps=eps, synthesize=synthesize, weights=weights,
         uniform_k=uniform_k, rho=rho, c_max=c_max, k_max=k_max,
         simulate=run if simulate else None, make_variant=make_variant, log=log)
+    if report.observer is not None and own_runs and own_runs[-1].x is not None:
+        result = own_runs[-1]  # the damped one when the exact inverse stopped
+        measured = measured_estimation_error(
+            result, scenario.settle_time, report.observer, graph=scenario.graph,
+            error0=initial_estimate_error(scenario, np.asarray(result.x)[0]),
+            decaying=decaying_threshold(scenario))
+        report = dataclasses.replace(report, observer=dataclasses.replace(
+            report.observer, measured=measured))
+    return report
+
+
+# law = "observer": what the Theorem 4.1 checks of the report then cover.
+OBSERVER_THEOREM_SCOPE = (
+    "Theorem 4.1 does not apply to the observer law as it stands: each agent tracks its own "
+    "estimate x_d,i = C w_i, not x_d, and there is no coupling through s_j (c = 0). The "
+    "checks below are of its limit system w_i = w, every agent alone on x_d with its own k "
+    "(c = 0, every agent counted as pinned); the estimate error w_i - w, which separates the "
+    "two, is analysed in the observer section")
 
 
 def design_inputs(scenario: Scenario) -> DesignInputs:
     """What the design workflow reads of a scenario: its model objects and design table."""
     ctl, spec = scenario.control, scenario.design
+    pinned, observer, scope = ctl.pinned, None, None
+    if ctl.law == "observer":  # every agent applies its k (to its own estimate)
+        pinned = np.ones(scenario.n_agents, dtype=bool)
+        observer, scope = observer_analysis_of(scenario), OBSERVER_THEOREM_SCOPE
     return DesignInputs(
         name=scenario.name, source=scenario.source, law=ctl.law,
         robot_names=tuple(scenario.robot_names), arms=tuple(scenario.arms),
         graph=scenario.graph, schedule=scenario.schedule, desired=scenario.desired,
-        t_span=scenario.t_span, lam=ctl.lam, c=ctl.c, k=ctl.k, pinned=ctl.pinned,
+        t_span=scenario.t_span, lam=ctl.lam, c=ctl.c, k=ctl.k, pinned=pinned,
         inverse=ctl.inverse, settle_time=scenario.settle_time, eps=spec.eps, rho=spec.rho,
         xi1=spec.xi1, xi2=spec.xi2, printed_bounds=spec.printed_bounds,
         printed=spec.printed or {}, figure_meanings=PRINTED_FIGURES,
-        q0=np.asarray(scenario.q0))
+        q0=np.asarray(scenario.q0), observer=observer, theorem_scope=scope)
 
 
 # --- output ------------------------------------------------------------------------------
@@ -174,7 +208,10 @@ def format_design(report: dict | DesignReport) -> str:
         lines.append(f"- simulated run ({run['variant']}, status {run['status']}): "
                      f"{short_number(d['simulation_value'])} ({d['simulation_note']})")
     lines.append(f"- used below: {short_number(d['used'])} ({d['used_label']})")
-    lines += ["", "## Conditions", "",
+    lines += ["", "## Conditions", ""]
+    if "theorem_scope" in report:
+        lines += [report["theorem_scope"] + ".", ""]
+    lines += [
               "| bounds, xi | xi2 >= | xi2 | xi1 range | xi1 | rho | (A1) lambda_min "
               ">= Mbar xi1/2 | (A2) lambda >= xi1/2 | verdict | eps_* |",
               "|---|---|---|---|---|---|---|---|---|---|"]
@@ -222,6 +259,8 @@ def format_design(report: dict | DesignReport) -> str:
                              f"{lr['rest_given_period']:.6g} s per period")
     if "synthesis" in report:
         lines += ["", *_format_synthesis(report["synthesis"])]
+    if "observer" in report:
+        lines += ["", *format_observer(report["observer"])]
     t = report.get("timings", {})
     lines += ["", "Timings: " + ", ".join(f"{k[:-2]} {v:.2f} s" for k, v in t.items())]
     return "\n".join(lines)
