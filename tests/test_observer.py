@@ -155,3 +155,17 @@ def test_the_paper_graph_needs_leader_channels_at_agents_1_and_2():
         load_scenario(raw)
     raw["control"]["pinned"] = [1, 2]
     assert load_scenario(raw).control.pinned.tolist() == [True, True] + [False] * 4
+
+
+def test_a_sweep_varies_every_agents_gain_and_has_no_coupling_to_vary():
+    from armsync.sweep.plan import plan_sweep
+    from armsync.sweep.spec import parse_vary
+
+    scenario = load_scenario("obs-event")
+    plan = plan_sweep(scenario, [parse_vary("control.k=3000,6000")])
+    # agent 6 has no leader channel but tracks its own estimate with its own k
+    np.testing.assert_array_equal(plan.variation.k, [[3000.0] * 6, [6000.0] * 6])
+    assert plan.variation.c is None
+    with pytest.raises(ScenarioError, match=r"--vary control\.c: control\.law = 'observer' "
+                                            r"has no coupling strength c to vary"):
+        plan_sweep(scenario, [parse_vary("control.c=0,1")])

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from armsync.control import LAW_KINDS
 from armsync.engine import Variation, jacobian_measures
 from armsync.errors import ScenarioError
 from armsync.scenario import build_control, build_network
@@ -41,6 +42,10 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
     n = len(points)
     rng = np.random.default_rng(seed)
     ctl = scenario.control
+    law_class = LAW_KINDS[ctl.law]
+    # The agents whose k acts: the pinned ones, or every agent (the observer law).
+    feedback = (np.ones_like(ctl.pinned, dtype=bool) if law_class.FEEDBACK_EVERY_AGENT
+                else ctl.pinned)
     n_agents, n_dof = scenario.q0.shape
     columns: dict[str, np.ndarray] = {}
     k = np.broadcast_to(ctl.k, (n, n_agents)).copy()
@@ -63,10 +68,10 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
         f = vary.field
         if f == "control.k":
             _positive(values, f)
-            k = np.where(ctl.pinned, values[:, None], 0.0)
+            k = np.where(feedback, values[:, None], 0.0)
         elif (i := indexed_gain(f)) is not None:
             _agent(i, n_agents, f)
-            if not ctl.pinned[i]:
+            if not feedback[i]:
                 raise ScenarioError(f"--vary {f}: agent {i + 1} is not pinned (its k is unused)")
             _positive(values, f)
             k[:, i] = values
@@ -74,6 +79,9 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
             _positive(values, f)
             lam = values
         elif f == "control.c":
+            if "c" not in law_class.VARIABLE:
+                raise ScenarioError(f"--vary {f}: control.law = {ctl.law!r} has no coupling "
+                                    "strength c to vary")
             if np.any(values < 0):
                 raise ScenarioError(f"--vary {f}: c must be >= 0")
             c = values
@@ -124,6 +132,7 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
                            for a in arrays])
         ends = np.stack([np.pad(a[1], (0, size - a[1].size), constant_values=-np.inf)
                          for a in arrays])
+    c = c if "c" in law_class.VARIABLE else None  # a law without c (the observer's)
     variation = Variation(q0=q0, dq0=dq0, k=k, lam=lam, c=c, desired_params=params,
                           work_starts=starts, work_ends=ends, law=law)
     return SweepPlan(n_runs=n, columns=columns, variation=variation, redrawn_starts=redrawn)
