@@ -6,7 +6,8 @@ leader channel (docs/observer.md).
   the total traffic over all channels (leader and agent to agent) at most 1 % of 1 kHz
   streaming on each of them.
 - O2: ``obs-lossy``, the same under a 10 ms delay and 10 % loss on every channel: every arm
-  within 0.01 m.
+  within 0.01 m; and with the neighbours' event rule refreshing every 0.5 s and 0.25 s
+  (``refresh``), which repairs lost messages.
 - The comparison: obs-event with the estimates of agents 1-5 starting from the leader's
   message 0; the same design with a leader channel to every arm (pin_count = 6, the
   estimates still starting uninformed; and starting from message 0), and the communication-strategies issue's best designs
@@ -73,6 +74,10 @@ def main():
     args = parser.parse_args()
     runs = [("O1", load_scenario("obs-event")),
             ("O2", load_scenario("obs-lossy")),
+            ("O2 with a refresh every 0.5 s", variant("obs-lossy",
+                                                      **{"neighbours.refresh": 0.5})),
+            ("O2 with a refresh every 0.25 s", variant("obs-lossy",
+                                                       **{"neighbours.refresh": 0.25})),
             ("agents 1-5 start from the leader's message 0",
              variant("obs-event", **{"observer.initial": "leader"})),
             ("every arm a leader channel", variant("obs-event", pin_count=6)),

@@ -4,6 +4,7 @@ predicted rate, and message counts equal to events on every channel. The cross-c
 against an independent scipy implementation is tests/test_observer_reference.py."""
 
 import copy
+import dataclasses
 import tomllib
 
 import numpy as np
@@ -169,3 +170,30 @@ def test_a_sweep_varies_every_agents_gain_and_has_no_coupling_to_vary():
     with pytest.raises(ScenarioError, match=r"--vary control\.c: control\.law = 'observer' "
                                             r"has no coupling strength c to vary"):
         plan_sweep(scenario, [parse_vary("control.c=0,1")])
+
+
+def test_an_event_rule_with_a_refresh_sends_when_that_long_has_passed():
+    import jax.numpy as jnp
+
+    from armsync.communication.bank import Bank
+    from armsync.communication.links import Link
+
+    link = Link.from_table({"send": "event", "threshold": 0.1, "refresh": 0.5}, "x",
+                           n_receivers=1, receiver_names={(1,): 0}, t_span=(0.0, 2.0))
+    bank = Bank(link=link, source=jnp.zeros(1, jnp.int32), n_senders=1, dim=2,
+                payload_size=2)
+    state = bank.initial(0.0, jnp.array([[1.0, 2.0]]))
+    still = jnp.array([[1.0, 2.0]])  # the value has not moved: the threshold never fires
+    assert float(bank.send_values(state, 0.4, still)[0]) == pytest.approx(-0.1)
+    assert float(bank.send_values(state, 0.6, still)[0]) == pytest.approx(0.1)
+    plain = Link.from_table({"send": "event", "threshold": 0.1}, "x", n_receivers=1,
+                            receiver_names={(1,): 0}, t_span=(0.0, 2.0))
+    assert float(dataclasses.replace(bank, link=plain).send_values(state, 0.6, still)[0]) < 0
+    with pytest.raises(ScenarioError, match=r"x\.refresh = 0\.0005 s: expected >= "
+                                            r"min_interval = 0\.001 s"):
+        Link.from_table({"send": "event", "threshold": 0.1, "refresh": 0.0005}, "x",
+                        n_receivers=1, receiver_names={(1,): 0})
+    with pytest.raises(ScenarioError, match=r"x\.refresh: does not apply to send = "
+                                            r"'periodic'"):
+        Link.from_table({"send": "periodic", "period": 0.1, "refresh": 0.5}, "x",
+                        n_receivers=1, receiver_names={(1,): 0})

@@ -96,13 +96,19 @@ def plot_graph(result: Result, path=None, *, title=None, labels=None, edges=None
     ax.set_aspect("equal")
     ax.margins(0.12)
     ax.axis("off")
+    # Under the observer law the ringed agents are those with a leader channel, and the
+    # edges carry the agents' estimates of the leader's state w.
+    observer = (result.metadata or {}).get("law") == "observer"
+    ringed = "agent with a leader channel" if observer else "pinned agent"
     handles = [
         Line2D([], [], ls="", marker="o", ms=12, color="0.7", mec="k", label="agent"),
-        Line2D([], [], ls="", marker="o", ms=15, color=PINNED_HALO, label="pinned agent "
+        Line2D([], [], ls="", marker="o", ms=15, color=PINNED_HALO, label=f"{ringed} "
                f"({', '.join(map(str, pinned)) or 'none'})"),
         Line2D([], [], ls="", marker="s", ms=12, color="w", mec="k", label=r"leader $x_d$"),
-        Line2D([], [], color="0.2", lw=1.4, label="j → i: agent i receives from j"),
-        Line2D([], [], color="0.45", lw=1.1, ls="--", label=r"$x_d$ → pinned agent"),
+        Line2D([], [], color="0.2", lw=1.4, label="j → i: agent i receives from j"
+               + (r" ($w_j$)" if observer else "")),
+        Line2D([], [], color="0.45", lw=1.1, ls="--",
+               label=r"leader → agent ($w$)" if observer else r"$x_d$ → pinned agent"),
     ]
     outside_legend(fig, handles)
     text = title or (result.metadata or {}).get("scenario") or "Communication graph"

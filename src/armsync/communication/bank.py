@@ -150,6 +150,8 @@ class Bank(eqx.Module):
                             dwell)
         else:
             g = jnp.minimum(-self.budget(state, t, value), dwell)
+        if link.refresh is not None and link.rule not in TIMED:
+            g = jnp.maximum(g, t - state["sent_t"] - link.refresh)
         # A sender with no receiver channel (an agent without out-edges) has nobody to
         # tell: its rule would only restart the solve.
         heard_by = jnp.zeros(self.n_senders, bool).at[self.source].set(True)

@@ -13,7 +13,9 @@
   last message. ``threshold_initial`` and ``threshold_time`` add a decaying part,
   threshold + threshold_initial exp(-(t - t0) / threshold_time) (the time-dependent
   threshold of Seyboth, Dimarogonas and Johansson, Automatica 49(1), 2013): coarse messages
-  while a transient decays, fine ones after it;
+  while a transient decays, fine ones after it. ``refresh`` (s) also sends when that long
+  has passed since the last message, whatever the error: without acknowledgements it is
+  what repairs a lost message once the sender's own error has stopped growing;
 - ``random``: intervals drawn uniformly in [``min_interval``, ``max_interval``] (seeded);
 - ``dynamic``: the event rule with an internal variable eta (Girard's dynamic triggering,
   IEEE TAC 2015): eta' = -``beta`` eta + (a + r |x| - |x - x^|), eta(t0) = ``eta0``, and a
@@ -60,7 +62,7 @@ STREAMS = ("continuous", "schedule")
 LINK_KEYS = frozenset({"send", "predictor", "period", "offset", "threshold", "relative",
                        "min_interval", "max_interval", "delay", "delay_max", "loss", "drop",
                        "quantum", "seed", "beta", "theta", "eta0", "burst",
-                       "threshold_initial", "threshold_time"})
+                       "threshold_initial", "threshold_time", "refresh"})
 BURST_KEYS = frozenset({"enter", "leave", "loss_bad"})
 # Rules whose next send instant is a time (the others cross a state threshold).
 TIMED = ("periodic", "random", "self")
@@ -97,6 +99,7 @@ class Link(eqx.Module):
     threshold_initial: jnp.ndarray = None  # decaying part of the threshold, and its time
     threshold_time: jnp.ndarray = None
     t0: jnp.ndarray = None
+    refresh: jnp.ndarray = None  # event rules: send at least this often [s] (None: never)
 
     @property
     def streams(self) -> bool:
@@ -185,14 +188,14 @@ class Link(eqx.Module):
                 raise ScenarioError(f"{field}.{key}: missing; send = {rule!r} needs it")
         allowed = {"continuous": set(), "schedule": set(), "periodic": {"period", "offset"},
                    "event": {"threshold", "relative", "min_interval", "threshold_initial",
-                             "threshold_time"},
+                             "threshold_time", "refresh"},
                    "self": {"threshold", "relative", "min_interval"},
                    "dynamic": {"threshold", "relative", "min_interval", "beta", "theta",
-                               "eta0", "threshold_initial", "threshold_time"},
+                               "eta0", "threshold_initial", "threshold_time", "refresh"},
                    "random": {"min_interval", "max_interval"}}[rule]
         for key in ("period", "offset", "threshold", "relative", "min_interval",
                     "max_interval", "beta", "theta", "eta0", "threshold_initial",
-                    "threshold_time"):
+                    "threshold_time", "refresh"):
             if key in table and key not in allowed:
                 raise ScenarioError(f"{field}.{key}: does not apply to send = {rule!r}")
         period = number("period", 1.0, gt=0)
@@ -221,6 +224,10 @@ class Link(eqx.Module):
         decaying = "threshold_initial" in table
         threshold_initial = number("threshold_initial", 0.0, ge=0)
         threshold_time = number("threshold_time", 1.0, gt=0)
+        refresh = number("refresh", 1.0, gt=0) if "refresh" in table else None
+        if refresh is not None and refresh < min_interval:
+            raise ScenarioError(f"{field}.refresh = {refresh:g} s: expected >= min_interval "
+                                f"= {min_interval:g} s")
         burst = _burst(table.get("burst"), f"{field}.burst")
         if burst is not None and not 0.0 <= loss <= 1.0:
             raise ScenarioError(f"{field}.loss = {loss}: expected in [0, 1]")
@@ -267,7 +274,8 @@ class Link(eqx.Module):
                    threshold_initial=as_array(threshold_initial) if decaying else None,
                    threshold_time=as_array(threshold_time) if decaying else None,
                    t0=as_array(t_span[0] if t_span is not None else 0.0) if decaying
-                   else None)
+                   else None,
+                   refresh=as_array(refresh) if refresh is not None else None)
 
 
 def _burst(table, field: str):
