@@ -211,6 +211,10 @@ def test_swap_folder_replaces_and_staged_folder_cleans_up_on_error(tmp_path):
                                                 (signal.SIGINT, EXIT_INTERRUPTED, "SIGINT")])
 def test_a_signal_during_the_write_stops_cleanly(short_file, tmp_path, monkeypatch, capsys,
                                                  signum, code, word):
+    if signal.getsignal(signum) is signal.SIG_IGN:
+        # A background job of a non-interactive shell starts with SIGINT ignored, and
+        # armsync keeps a signal the shell ignores ignored (stop_on_signals): no stop to test.
+        pytest.skip(f"{word} is ignored in this process (started as a background job)")
     out = tmp_path / "run"
     assert run_cli(["run", short_file, "--out", out, "--quiet"], capsys)[0] == EXIT_OK
     before = listing(out)
