@@ -387,19 +387,13 @@ class Digraph:
         return self.roots().size > 0
 
     def unreached_from(self, sources) -> np.ndarray:
-        """0-based agents that no path of information flow (j -> i) reaches from any of the
-        0-based ``sources`` (sorted; a source reaches itself). Empty when every agent can
-        learn what the sources know, e.g. the leader's trajectory through a distributed
-        observer (armsync.control.observer)."""
-        g = scipy.sparse.csr_matrix(
-            (np.ones(self.n_edges), (self.senders, self.receivers)),
-            shape=(self.n_agents, self.n_agents),
-        )
+        """0-based agents (sorted) that no path j -> i reaches from the 0-based ``sources``."""
+        g = scipy.sparse.csr_matrix((np.ones(self.n_edges), (self.senders, self.receivers)),
+                                    shape=(self.n_agents, self.n_agents))
         seen = np.zeros(self.n_agents, dtype=bool)
         for s in np.asarray(sources, dtype=np.int64).reshape(-1):
-            order = scipy.sparse.csgraph.breadth_first_order(g, int(s), directed=True,
-                                                             return_predecessors=False)
-            seen[order] = True
+            seen[scipy.sparse.csgraph.breadth_first_order(g, int(s),
+                                                          return_predecessors=False)] = True
         return np.flatnonzero(~seen).astype(np.int64)
 
     def zero_in_degree(self) -> np.ndarray:
