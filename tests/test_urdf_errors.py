@@ -2,16 +2,20 @@
 the field and the offending URDF element (link, joint, key or file). The bad files are small
 string edits of VALID, a 3-joint arm written to tmp_path."""
 
+import os
 import re
 import shutil
+import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import armsync  # noqa: F401  (float64)
 from armsync.errors import ArmsyncError, RobotError
-from armsync.robots import UrdfArm, robot_from_table
+from armsync.robots import UrdfArm, robot_from_table, urdf_file
 from armsync.robots.urdf import shipped_urdf
+from armsync.robots.urdf_file import read_bytes
 
 INERTIA = '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/>'
 
@@ -60,6 +64,22 @@ def write(tmp_path, text, name="arm.urdf"):
     return path
 
 
+def urdf_scenario(urdf: str) -> str:
+    """paper-fig4's scenario with its arms as URDF arms: arm_a read from the 2-link file
+    ``urdf``, arm_b the shipped paper-2link-b."""
+    from armsync.scenario import load_scenario
+    from armsync.scenario.edit import export_toml
+
+    tail = 'task = "planar"\ngravity = [0.0, -9.81, 0.0]\n'
+    tables = {"arm_a": f'kind = "urdf"\npath = "{urdf}"\n{tail}',
+              "arm_b": f'kind = "urdf"\nmodel = "paper-2link-b"\n{tail}'}
+    text, count = re.subn(r"\[robots\.(arm_[ab])\]\n(?:[a-z_]+ = .*\n)+",
+                          lambda m: f"[robots.{m.group(1)}]\n{tables[m.group(1)]}",
+                          export_toml(load_scenario("paper-fig4")))
+    assert count == 2
+    return text
+
+
 def refused(tmp_path, text, *names, **options):
     """from_file of ``text`` raises a RobotError naming the field and every one of ``names``
     (quoted as the message quotes URDF elements); returns the message."""
@@ -84,14 +104,255 @@ def test_valid_file_loads(tmp_path):
 
 # --- the file itself ----------------------------------------------------------------------
 NOT_URDF = '<?xml version="1.0"?><foo><bar/></foo>'
+PASSWD = "root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n"
+SECRET = "hunter2-s3cret"
 
 
-@pytest.mark.parametrize("text", ["this is not XML <<<", "", NOT_URDF],
-                         ids=["not-xml", "empty", "not-urdf"])
-def test_not_a_urdf_file(tmp_path, text):
-    path = write(tmp_path, text, name="bad.urdf")
-    with pytest.raises(RobotError, match=r"robots\.arm\.path = .*bad\.urdf.*not a readable URDF"):
-        UrdfArm.from_file(path, field="robots.arm")
+def message_of(path, **options):
+    """The RobotError message of from_file(path) (it must raise)."""
+    with pytest.raises(RobotError) as info:
+        UrdfArm.from_file(path, field="robots.arm", **options)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("this is not XML <<<", "is not well-formed XML (line 1, column 1: Start tag expected"),
+    ("", "is not well-formed XML (line 1, column 1: Document is empty)"),
+    ("<robot><link name='a'>", ("is not well-formed XML (line 1, column 23: Premature end of "
+                                "data in tag link line 1)")),
+    (VALID.replace("</robot>", ""), ("is not well-formed XML (line 14, column 1: Premature end "
+                                     "of data in tag robot line 2)")),
+    (edited('<link name="tool"/>', '<link name="tool">'), "Opening and ending tag mismatch"),
+    (NOT_URDF, ("is XML whose root element is <foo>: expected a URDF file, whose root element "
+                "is <robot>")),
+    (edited('<robot name="three">', "<robot>"), "the <robot> element has no name attribute"),
+], ids=["not-xml", "empty", "unclosed-F01", "unclosed-robot", "mismatch", "not-urdf",
+        "no-robot-name"])
+def test_not_a_urdf_file(tmp_path, text, expected):
+    """One error naming the field, the file and what is wrong with it (not a missing joint
+    for an unclosed <robot><link name='a'>, issue 30 F01)."""
+    message = message_of(write(tmp_path, text, name="bad.urdf"))
+    assert re.match(r"robots\.arm\.path = '.*bad\.urdf'", message), message
+    assert expected in message, message
+    assert "joint" not in message
+
+
+def test_malformed_xml_prints_nothing_else(tmp_path, capfd, caplog):
+    """Nothing of libxml2's or yourdfpy's on stdout or stderr, and nothing logged
+    (yourdfpy logs the parser's errors, which reach stderr outside pytest, and retries
+    with a recovering parser when its strict one fails)."""
+    for text in ("<robot><link name='a'>", "", NOT_URDF, "no < xml"):
+        message_of(write(tmp_path, text, name="bad.urdf"))
+    assert capfd.readouterr() == ("", "")
+    assert caplog.records == []
+
+
+def test_malformed_xml_through_the_cli(tmp_path):
+    """`armsync show` in a process of its own: exit 2 and one line of error, nothing raw."""
+    import subprocess
+    import sys
+
+    write(tmp_path, "<robot><link name='a'>", name="f01.urdf")
+    (tmp_path / "s.toml").write_text(urdf_scenario("f01.urdf"))
+    done = subprocess.run([sys.executable, "-m", "armsync.cli", "show", "s.toml"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.splitlines() == [(
+        f"armsync: error: robots.arm_a.path = '{tmp_path / 'f01.urdf'}' is not well-formed "
+        "XML (line 1, column 23: Premature end of data in tag link line 1): expected a URDF "
+        "file")], done.stderr
+
+
+@pytest.mark.parametrize("text", [PASSWD, f"<config><password>{SECRET}</password></confi>",
+                                  f'<config><password value="{SECRET}"/></config>',
+                                  f"<robot><link>{SECRET}"],
+                         ids=["passwd", "bad-xml", "other-xml", "bad-urdf"])
+def test_no_message_quotes_the_file(tmp_path, text):
+    """A file that is not a URDF is described, never quoted, directly or through a
+    symbolic link (which is followed, and which the message names, not its target)."""
+    target = write(tmp_path, text, name="secret.txt")
+    link = tmp_path / "arm.urdf"
+    link.symlink_to(target)
+    for path in (target, link):
+        message = message_of(path)
+        assert SECRET not in message and "root:" not in message and "daemon" not in message
+        assert "not well-formed XML" in message or "root element is <config>" in message
+    assert "secret.txt" not in message_of(link)
+
+
+@pytest.mark.parametrize("entity, expected", [
+    (f'"{SECRET}"', "has a <!DOCTYPE>: expected a URDF file without one"),
+    ('SYSTEM "secret.txt"', ("not well-formed XML (line 3, column 18: Attribute references "
+                             "external entity 'x')"))], ids=["internal", "external"])
+def test_doctype_is_refused(tmp_path, entity, expected):
+    """No entity is expanded: an external one would put another file's text in names."""
+    text = (f'<?xml version="1.0"?>\n<!DOCTYPE robot [<!ENTITY x {entity}>]>'
+            + VALID.replace('<?xml version="1.0"?>\n', "").replace('"base"', '"&x;"'))
+    write(tmp_path, SECRET, name="secret.txt")
+    message = message_of(write(tmp_path, text))
+    assert expected in message, message
+    assert SECRET not in message
+
+
+def test_symbolic_link_to_a_urdf_is_read(tmp_path):
+    (tmp_path / "link.urdf").symlink_to(write(tmp_path, VALID))
+    assert UrdfArm.from_file(tmp_path / "link.urdf").n_dof == 3
+
+
+def test_broken_symbolic_link(tmp_path):
+    (tmp_path / "arm.urdf").symlink_to(tmp_path / "gone.urdf")
+    assert message_of(tmp_path / "arm.urdf").endswith(
+        "arm.urdf': no such file (a symbolic link to a missing file)")
+
+
+def test_folder(tmp_path):
+    message = message_of(tmp_path)
+    assert message == (f"robots.arm.path = '{tmp_path}' is a folder: expected a URDF file (a "
+                       "regular file)")
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+def test_fifo_is_refused_without_opening_it(tmp_path):
+    """Opening a FIFO for reading waits for a writer: from_file must answer at once. Run
+    in a daemon thread, so that a hang fails the test instead of stopping the run."""
+    fifo = tmp_path / "arm.urdf"
+    os.mkfifo(fifo)
+    outcome = []
+
+    def load():
+        try:
+            UrdfArm.from_file(fifo, field="robots.arm")
+        except RobotError as exc:
+            outcome.append(str(exc))
+
+    worker = threading.Thread(target=load, daemon=True)
+    worker.start()
+    worker.join(timeout=30)
+    assert not worker.is_alive(), "from_file blocked on a FIFO"
+    assert outcome == [(f"robots.arm.path = '{fifo}' is a FIFO (named pipe): expected a URDF "
+                        "file (a regular file)")]
+    # A FIFO that takes the file's place after the stat: refused on the open descriptor,
+    # which is opened non-blocking.
+    with pytest.raises(RobotError, match="is a FIFO"):
+        read_bytes(str(fifo), "arm.urdf", "robots.arm")
+
+
+@pytest.mark.skipif(not Path("/dev/null").exists(), reason="no /dev/null")
+def test_device_is_refused():
+    assert "'/dev/null' is a character device: expected a URDF file" in message_of("/dev/null")
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
+                    reason="file permissions do not stop root")
+def test_unreadable_file(tmp_path):
+    path = write(tmp_path, VALID)
+    path.chmod(0)
+    assert "cannot be read (Permission denied)" in message_of(path)
+
+
+def test_file_too_large(tmp_path, monkeypatch):
+    monkeypatch.setattr(urdf_file, "MAX_URDF_BYTES", 100)
+    assert "is larger than" in message_of(write(tmp_path, VALID))
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('<link name="tool"/>', '<link/>', "the <link> at line 7 has no name attribute"),
+    ('<link name="tool"/>', '<link name="link1"/>',
+     "two <link> elements are named 'link1' (the second at line 7)"),
+    ('name="joint2"', 'name="joint1"', "two <joint> elements are named 'joint1'"),
+    ('<parent link="link3"/>', "", "joint 'tool_joint' has no <parent link=\"...\">"),
+    ('<child link="tool"/>', '<child/>', "joint 'tool_joint' has no <child link=\"...\">"),
+], ids=["no-name", "two-links", "two-joints", "no-parent", "no-child-link"])
+def test_links_and_joints_named_and_joined(tmp_path, old, new, expected):
+    message = message_of(write(tmp_path, edited(old, new)))
+    assert message.startswith("robots.arm (arm.urdf): ") and expected in message, message
+
+
+# --- numbers -------------------------------------------------------------------------------
+LINK2_INERTIAL = inertial()
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>', '<origin xyz="nan 0 0"/><axis xyz="0 0 1"/>',
+     "joint 'joint2' <origin xyz>[1] = nan: expected a finite number"),
+    ('<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>',
+     '<origin xyz="0.3 0 0" rpy="0 inf 0"/><axis xyz="0 0 1"/>',
+     "joint 'joint2' <origin rpy>[2] = inf: expected a finite number"),
+    ('<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>',
+     '<origin xyz="0.3 0 0" rpy="0 0"/><axis xyz="0 0 1"/>',
+     "joint 'joint2' <origin rpy> = '0 0': expected 3 numbers (roll, pitch, yaw)"),
+    ('<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>', '<origin xyz="0.3 0 0"/><axis xyz="0 0 NaN"/>',
+     "joint 'joint2' <axis xyz>[3] = nan: expected a finite number"),
+    ('<origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>', '<origin xyz="0.3 0 0"/><axis xyz="z"/>',
+     "joint 'joint2' <axis xyz> = 'z': expected 3 numbers (x, y, z)"),
+    (limit(), limit(lower="-inf"), "joint 'joint2' <limit lower> = -inf: expected a finite"),
+    (limit(), limit(upper="1e999"), "joint 'joint2' <limit upper> = inf: expected a finite"),
+    (limit(), limit().replace('effort="10"', 'effort="-10"'),
+     "joint 'joint2' <limit effort> = -10.0: expected a number >= 0"),
+    (limit(), limit().replace('velocity="1"', 'velocity="fast"'),
+     "joint 'joint2' <limit velocity> = 'fast': expected a number"),
+    (limit(), limit() + '<dynamics damping="nan" friction="0"/>',
+     "joint 'joint2' <dynamics damping> = nan: expected a finite number"),
+    (limit(), limit() + '<dynamics friction="-0.5"/>',
+     "joint 'joint2' <dynamics friction> = -0.5: expected a number >= 0"),
+    (LINK2_INERTIAL, LINK2_INERTIAL.replace('xyz="0.1 0 0"', 'xyz="0.1 inf 0"'),
+     "link 'link2' <inertial><origin xyz>[2] = inf: expected a finite number"),
+    (LINK2_INERTIAL, LINK2_INERTIAL.replace('<origin xyz="0.1 0 0"/>',
+                                            '<origin xyz="0.1 0 0" rpy="nan 0 0"/>'),
+     "link 'link2' <inertial><origin rpy>[1] = nan: expected a finite number"),
+    (LINK2_INERTIAL, inertial(mass="heavy"),
+     "link 'link2' <inertial><mass value> = 'heavy': expected a number"),
+    (LINK2_INERTIAL, inertial(inertia=INERTIA.replace('ixy="0"', 'ixy="inf"')),
+     "link 'link2' <inertial><inertia ixy> = inf: expected a finite number"),
+], ids=["origin-xyz", "origin-rpy", "origin-rpy-count", "axis", "axis-text", "lower", "upper",
+        "effort", "velocity", "damping", "friction", "inertial-xyz", "inertial-rpy", "mass",
+        "inertia"])
+def test_numbers_are_finite(tmp_path, old, new, expected):
+    """Every number armsync reads is checked at load time, naming the joint or link and
+    the attribute (a NaN origin used to load, and the run to fail as 'singular')."""
+    element = JOINT2 if old in JOINT2 else LINK2
+    text = VALID.replace(element, edited(old, new, element))
+    message = message_of(write(tmp_path, text))
+    assert message.startswith("robots.arm (arm.urdf): ") and expected in message, message
+
+
+def test_numbers_off_the_chain_are_checked(tmp_path):
+    """A joint the chain does not use (above the chosen base) is checked all the same."""
+    text = edited('<origin xyz="0 0 0.1"/>', '<origin xyz="0 0 nan"/>')
+    message = message_of(write(tmp_path, text), base="link1")
+    assert "joint 'joint1' <origin xyz>[3] = nan" in message
+
+
+def test_numbers_that_overflow_once_lumped(tmp_path):
+    """Finite numbers whose lumped body is not: a tool of mass 1e308 at 1e308 m."""
+    text = edited('<link name="tool"/>', f'<link name="tool">{inertial(mass="1e308")}</link>')
+    text = edited('<origin xyz="0.2 0 0"/></joint>', '<origin xyz="1e308 0 0"/></joint>', text)
+    message = message_of(write(tmp_path, text))
+    assert "the body joint 'joint3' moves (link 'link3'" in message
+    assert "not finite once lumped" in message
+
+
+def test_huge_axis_is_a_direction(tmp_path):
+    """An axis whose norm overflows is still a direction (it used to become zero)."""
+    text = edited(JOINT2, joint("joint2", "link1", "link2", axis="1e200 0 1e200"))
+    arm = UrdfArm.from_file(write(tmp_path, text))
+    assert np.allclose(np.asarray(arm.axes[1]), [2**-0.5, 0.0, 2**-0.5])
+
+
+def test_nan_origin_through_show(tmp_path, monkeypatch, capsys):
+    """`armsync show` refuses it with exit 2 and the message (issue 30: it was shown)."""
+    from armsync.cli import main
+
+    text = shipped_urdf("paper-2link").read_text()
+    write(tmp_path, text.replace('<origin xyz="1.5 0 0"', '<origin xyz="nan 0 0"'),
+          name="nan.urdf")
+    (tmp_path / "s.toml").write_text(urdf_scenario("nan.urdf"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["show", "s.toml"]) == 2
+    err = capsys.readouterr().err
+    assert "robots.arm_a (nan.urdf): joint 'joint2' <origin xyz>[1] = nan: expected a finite " \
+           "number" in err
+    assert "Traceback" not in err
 
 
 def test_missing_file(tmp_path):

@@ -1,7 +1,9 @@
 """A URDF file -> the serial chain armsync simulates (NumPy, off the hot path).
 
-The file is parsed by yourdfpy (a maintained URDF parser). From the kinematic tree this module
-takes the chain from the ``base`` link to the ``tip`` link and folds every fixed joint in:
+The file is read and checked (a regular file, well-formed XML, every number finite) by
+:mod:`armsync.robots.urdf_file` and parsed by yourdfpy (a maintained URDF parser). From the
+kinematic tree this module takes the chain from the ``base`` link to the ``tip`` link and
+folds every fixed joint in:
 
 - the fixed origins between two moving joints are multiplied into the next moving joint's
   origin, so the chain is n moving joints, each with one constant transform from the frame
@@ -12,12 +14,13 @@ takes the chain from the ``base`` link to the ``tip`` link and folds every fixed
 - the links rigidly attached to the base (and everything above it) do not move and are
   dropped; those beyond the tip, attached by fixed joints, are lumped into the last body.
 
-Refused, each naming the URDF element: a missing or malformed file, an unknown base or tip
+Refused, each naming the URDF element: what urdf_file refuses, an unknown base or tip
 link, a tip that is not below the base, a link with two parents (a closed loop), a moving
 joint that leaves the chain (a branch), or one below the tip, joint types other than
 revolute, continuous, prismatic and fixed, mimic joints, a zero joint axis, and a moving body
 without any ``<inertial>``, with a mass <= 0, or with an inertia that is not a rigid body's
-(not symmetric positive definite, or principal moments that break the triangle inequality).
+(not symmetric positive definite, or principal moments that break the triangle inequality),
+and an origin or a lumped body whose numbers overflow.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from armsync.errors import RobotError
+from armsync.robots.urdf_file import read_urdf, regular_file
 
 __all__ = ["MOVING_TYPES", "Chain", "load_chain", "rpy_matrix"]
 
@@ -96,18 +100,19 @@ def load_chain(path: str | os.PathLike, base: str | None, tip: str | None,
     """The chain from ``base`` to ``tip`` of the URDF at ``path`` (see the module docstring).
     ``base`` defaults to the root link, ``tip`` to the one end of the chain below the base.
     Errors are :class:`RobotError` naming ``field`` and the URDF element."""
-    path = Path(path)
-    if not path.is_file():
-        raise RobotError(f"{field}.path = {str(path)!r}: no such file")
-    stat = path.stat()
-    return _load_chain(str(path.resolve()), stat.st_mtime_ns, base, tip, field)
+    info = regular_file(path, field)
+    return _load_chain(str(Path(path).resolve()), str(path), info.st_mtime_ns, base, tip,
+                       field)
 
 
 @functools.lru_cache(maxsize=32)
-def _load_chain(path: str, mtime: int, base, tip, field: str) -> Chain:
+# Overflow is quiet here: finite numbers that overflow once folded or lumped are refused by
+# _check_finite, and NumPy's RuntimeWarnings would be raw library output on stderr.
+@np.errstate(over="ignore", invalid="ignore")
+def _load_chain(path: str, shown: str, mtime: int, base, tip, field: str) -> Chain:
     del mtime  # part of the cache key only: an edited file is read again
-    robot = _parse(path, field)
-    where = f"{field} ({Path(path).name})"
+    robot = read_urdf(path, shown, field)
+    where = f"{field} ({Path(shown).name})"
     joints = {}
     parent_of = {}
     for joint in robot.joints:
@@ -157,11 +162,12 @@ def _load_chain(path: str, mtime: int, base, tip, field: str) -> Chain:
             rotations.append(pending[:3, :3])
             translations.append(pending[:3, 3])
             axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0, 0], float)
-            norm = np.linalg.norm(axis)
-            if not norm > 0 or not np.all(np.isfinite(axis)):
+            if not np.any(axis != 0):
                 raise RobotError(f"{where}: joint {joint.name!r} has axis {axis.tolist()}; "
                                  "expected a non-zero vector")
-            axes.append(axis / norm)
+            # Scaled to its largest entry first: the norm of [1e200, 1e200, 0] overflows.
+            axis = axis / np.max(np.abs(axis))
+            axes.append(axis / np.linalg.norm(axis))
             types.append(joint.type)
             lo, hi = _limits(joint, where)
             lower.append(lo)
@@ -178,26 +184,35 @@ def _load_chain(path: str, mtime: int, base, tip, field: str) -> Chain:
         masses.append(mass)
         coms.append(com)
         inertias.append(inertia)
-    return Chain(source=path, base=base, tip=tip,
-                 joint_names=tuple(j.name for j in moving), joint_types=tuple(types),
-                 rotations=np.array(rotations), translations=np.array(translations),
-                 axes=np.array(axes), masses=np.array(masses), coms=np.array(coms),
-                 inertias=np.array(inertias), tip_rotation=tip_transform[:3, :3],
-                 tip_translation=tip_transform[:3, 3], lower=np.array(lower),
-                 upper=np.array(upper), link_names=tuple(j.child for j in moving))
+    chain = Chain(source=path, base=base, tip=tip,
+                  joint_names=tuple(j.name for j in moving), joint_types=tuple(types),
+                  rotations=np.array(rotations), translations=np.array(translations),
+                  axes=np.array(axes), masses=np.array(masses), coms=np.array(coms),
+                  inertias=np.array(inertias), tip_rotation=tip_transform[:3, :3],
+                  tip_translation=tip_transform[:3, 3], lower=np.array(lower),
+                  upper=np.array(upper), link_names=tuple(j.child for j in moving))
+    _check_finite(chain, where)
+    return chain
 
 
-def _parse(path: str, field: str):
-    import yourdfpy  # deferred: only URDF scenarios pay for importing the parser
-
-    try:
-        urdf = yourdfpy.URDF.load(path, build_scene_graph=False, load_meshes=False,
-                                  build_collision_scene_graph=False,
-                                  load_collision_meshes=False)
-    except Exception as exc:  # lxml and yourdfpy raise many types; all mean a bad file
-        raise RobotError(f"{field}.path = {path!r}: not a readable URDF file "
-                         f"({type(exc).__name__}: {exc})") from exc
-    return urdf.robot
+def _check_finite(chain, where):
+    """Every number of the chain finite: the file's numbers are (urdf_file), but folding
+    fixed joints and lumping bodies multiplies and adds them, which may overflow."""
+    for k, name in enumerate(chain.joint_names):
+        if not (np.all(np.isfinite(chain.rotations[k]))
+                and np.all(np.isfinite(chain.translations[k]))):
+            raise RobotError(f"{where}: joint {name!r} has an origin that is not finite once "
+                             "the fixed joints before it are folded in (numbers too large)")
+        if not (np.isfinite(chain.masses[k]) and np.all(np.isfinite(chain.coms[k]))
+                and np.all(np.isfinite(chain.inertias[k]))):
+            raise RobotError(f"{where}: the body joint {name!r} moves (link "
+                             f"{chain.link_names[k]!r} and the links fixed to it) has a mass, "
+                             "centre of mass or inertia that is not finite once lumped "
+                             "(numbers too large)")
+    if not (np.all(np.isfinite(chain.tip_rotation))
+            and np.all(np.isfinite(chain.tip_translation))):
+        raise RobotError(f"{where}: the tip link {chain.tip!r} has a frame that is not finite "
+                         "once the fixed joints to it are folded in (numbers too large)")
 
 
 def _default_tip(base, children, where, field):
