@@ -29,6 +29,14 @@ finish. What it guarantees, and how:
   SIGINT (KeyboardInterrupt) and SIGTERM (turned into SystemExit while the runner is open,
   unless the program has its own handler) unwind through ``__exit__``, which closes the
   cluster.
+- **Nobody else can use our cluster.** Its scheduler, nannies, workers and our client share
+  one TLS certificate made for this sweep (:meth:`distributed.Security.temporary`, held in
+  memory): every connection is TLS and both ends must present that certificate, so another
+  process on the machine cannot connect (and so cannot run code in the workers or, through
+  ``run_on_scheduler``, in this process). Every socket listens on 127.0.0.1 only, and the
+  scheduler's HTTP server serves the dashboard alone (no JSON, info, proxy or API routes).
+  An existing ``--scheduler`` is secured by whoever runs it; a plain ``tcp://`` one is
+  logged as open to anyone who reaches it (:func:`plain_scheduler_warning`).
 """
 
 from __future__ import annotations
@@ -45,7 +53,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from armsync.errors import ArmsyncError
 from armsync.validate import is_integral
 
-__all__ = ["ArmsyncWorkerSetup", "ChunkRunner", "dask_setup", "usable_cores"]
+__all__ = ["ArmsyncWorkerSetup", "ChunkRunner", "dask_setup", "plain_scheduler_warning",
+           "usable_cores"]
 
 PRELOAD = __name__
 # How long to wait for an existing scheduler to answer and to have a worker.
@@ -54,6 +63,15 @@ WORKER_WAIT_S = 30.0
 # How often a worker checks that its parent (the client) is alive.
 PARENT_POLL_S = 0.5
 DASHBOARD_PORT = 8787
+# Every socket of our LocalCluster: nothing off this machine needs to reach a sweep.
+LOOPBACK = "127.0.0.1"
+# What the HTTP servers of our LocalCluster serve: the dashboard's own pages are added by
+# distributed when bokeh is there and need only the static files; a sweep needs none of the
+# default routes (metrics, JSON, info pages, the proxy) nor an opt-in one such as
+# distributed.http.scheduler.api (which retires workers), and none of them asks for a login.
+DASHBOARD_ROUTES = ("distributed.http.statics",)
+# Address schemes whose comms are encrypted and authenticated by certificates.
+SECURE_SCHEMES = ("tls", "wss")
 # Dask's loggers that report routine events (a worker restarted, a task cancelled) at INFO.
 DASK_LOGGERS = ("distributed", "dask")
 
@@ -68,8 +86,9 @@ def usable_cores() -> list[int] | None:
 class ChunkRunner:
     """Chunk tasks on Dask distributed: a LocalCluster of ``workers`` single-threaded worker
     processes (each pinned to one core, see the module docstring for why), or
-    the cluster of an existing scheduler (``scheduler="tcp://host:port"``, whose workers are
-    used as they are; ``workers`` is then ignored).
+    the cluster of an existing scheduler (``scheduler="tls://host:port"``, whose workers are
+    used as they are; ``workers`` is then ignored; this client's certificate comes from the
+    Dask configuration, and a plain ``tcp://`` address is logged as open to any client).
 
     ``workers=None``: one worker per core this process may use. ``retries``: how many times
     a task whose worker died is run again before the sweep gives up. ``log``: where the
@@ -111,7 +130,9 @@ class ChunkRunner:
             raise
         self._catch_sigterm()
         where = (f"LocalCluster of {self.n_workers} single-threaded workers"
-                 + (", one core each" if usable_cores() else "") if self.cluster
+                 + (", one core each" if usable_cores() else "")
+                 + f", on {LOOPBACK} over TLS with a certificate made for this sweep"
+                 if self.cluster
                  else f"the cluster of {self.scheduler}, {self.n_workers} workers")
         dash = self.dashboard or "none (install bokeh for one)"
         self.log(f"dask: {where}; dashboard: {dash}")
@@ -137,25 +158,34 @@ class ChunkRunner:
 
     def _start_local(self):
         import dask
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster, Security
 
         from armsync.config import ensure_configured
 
         n = self.workers or len(usable_cores() or range(os.cpu_count() or 1))
         cache = ensure_configured()["cache_dir"]
+        # Mutual TLS: distributed's TLS listeners require the peer's certificate
+        # (verify_mode CERT_REQUIRED) and, with require_encryption, refuse plain tcp://.
+        security = Security.temporary()
+        routes = list(DASHBOARD_ROUTES) if _has_bokeh() else []
         with dask.config.set({
             # One task per worker at a time: a worker holds no queued chunk that its death
             # would take down with it, and a free worker takes the next chunk.
             "distributed.scheduler.worker-saturation": 1.0,
             "distributed.worker.daemon": True,
+            # Read here by the scheduler, and by each worker from its nanny's copy of this
+            # configuration: the routes of the user's own Dask configuration do not apply.
+            "distributed.scheduler.http.routes": routes,
+            "distributed.worker.http.routes": [],
         }):
             self.cluster = LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=True, memory_limit=0,
+                host=LOOPBACK, protocol="tls://", security=security,
                 silence_logs=logging.WARNING, dashboard_address=_dashboard_address(),
-                scheduler_kwargs=dict(allowed_failures=0, **_no_dashboard()),
+                scheduler_kwargs=dict(allowed_failures=0, dashboard=_has_bokeh()),
                 preload=[PRELOAD],
                 env={"ARMSYNC_JAX_CACHE": cache or "off"})
-            self.client = Client(self.cluster, set_as_default=False)
+            self.client = Client(self.cluster, security=security, set_as_default=False)
         self.client.wait_for_workers(n)
         # The scheduler reports each task whose worker died at ERROR; run() retries it and
         # says so in one line of its own.
@@ -165,7 +195,15 @@ class ChunkRunner:
     def _connect(self):
         from distributed import Client
 
+        warning = plain_scheduler_warning(self.scheduler)
+        if warning:
+            self.log(warning)
+        else:
+            _check_client_tls(self.scheduler)
         try:
+            # No security given: the client's comes from the user's Dask configuration
+            # (distributed.comm.tls.*, distributed.comm.require-encryption, or a
+            # distributed.client.security-loader), as for any Dask client.
             self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S,
                                  set_as_default=False)
         except (OSError, TimeoutError) as err:
@@ -301,6 +339,43 @@ class ArmsyncWorkerSetup(WorkerPlugin):
 
 
 
+def plain_scheduler_warning(address: str) -> str | None:
+    """The line to log for a ``--scheduler`` address whose comms are neither encrypted nor
+    authenticated (``tcp://``, or no scheme where Dask's default scheme is tcp); None for
+    ``tls://`` and ``wss://``."""
+    from distributed.comm import parse_address
+
+    scheme, _ = parse_address(address)
+    if scheme in SECURE_SCHEMES:
+        return None
+    return (f"dask: warning: --scheduler {address!r} is plain {scheme}://: the scheduler "
+            "accepts any client that can reach it, and a client can run code in every "
+            "worker and in the scheduler; start the cluster with TLS (--tls-ca-file, "
+            "--tls-cert, --tls-key) and give this client a certificate "
+            "(docs/batch.md, \"Security\")")
+
+
+def _check_client_tls(address: str) -> None:
+    """Raise ArmsyncError where a TLS ``--scheduler`` address meets a Dask configuration
+    that gives this client no certificate, or files it cannot load (Dask would fail with a
+    TypeError, or an OSError naming no setting)."""
+    import dask
+    from distributed import Security
+
+    if dask.config.get("distributed.client.security-loader", None):
+        return  # the loader gives the client its security when it connects
+    where = (f"--scheduler {address!r}: a TLS address, so this client needs a certificate: "
+             "the Dask configuration's distributed.comm.tls.ca-file, "
+             "distributed.comm.tls.client.cert and distributed.comm.tls.client.key "
+             "(docs/batch.md, \"Security\")")
+    try:
+        context = Security().get_connection_args("client")["ssl_context"]
+    except OSError as err:  # a file missing or not a certificate / key
+        raise ArmsyncError(f"{where}: could not load them ({err})") from err
+    if context is None:
+        raise ArmsyncError(f"{where}; they are not all set")
+
+
 # --- in each worker process of our LocalCluster ---------------------------------------------
 def dask_setup(worker) -> None:
     """Preload of our LocalCluster's workers (Dask calls it in the worker process before
@@ -381,20 +456,15 @@ def _has_bokeh() -> bool:
     return True
 
 
-def _no_dashboard() -> dict:
-    """The scheduler's options without bokeh: no dashboard, and its HTTP server (health and
-    metrics routes) on any free local port, not on 8787 with a warning when that is taken."""
-    return {} if _has_bokeh() else dict(dashboard=False, dashboard_address="127.0.0.1:0")
-
-
-def _dashboard_address() -> str | None:
-    """Dask's dashboard port where it is free, else any free port; None without bokeh
-    (see :func:`_no_dashboard`)."""
+def _dashboard_address() -> str:
+    """Where the scheduler's HTTP server listens, on the loopback interface: with bokeh (the
+    dashboard) Dask's dashboard port where it is free, else any free port; without bokeh
+    (no dashboard, no routes) any free port, not 8787 with a warning when that is taken."""
     if not _has_bokeh():
-        return None
+        return f"{LOOPBACK}:0"
     with socket.socket() as probe:
         try:
-            probe.bind(("", DASHBOARD_PORT))
+            probe.bind((LOOPBACK, DASHBOARD_PORT))
         except OSError:
-            return ":0"
-    return f":{DASHBOARD_PORT}"
+            return f"{LOOPBACK}:0"
+    return f"{LOOPBACK}:{DASHBOARD_PORT}"
