@@ -14,13 +14,28 @@ import numpy as np
 
 from armsync.errors import ArmsyncError
 
-__all__ = ["FAILED", "Problems", "bounded_count", "is_integral", "is_real", "no_unknown",
-           "raise_listing", "range_length", "real", "required", "shown", "unknown_keys",
-           "vector"]
+__all__ = ["FAILED", "MAX_INSTANTS", "TIME_SPACINGS", "Problems", "bounded_count",
+           "is_integral", "is_real", "no_unknown", "raise_listing", "range_length", "real",
+           "required", "shown", "time_resolution", "time_value", "unknown_keys", "vector"]
 
 # How close a misspelt key must be to an allowed one for "did you mean" (difflib's ratio:
 # 0.6 is its default; "lamda" -> "lambda" scores 0.91, "colour" -> "solver" 0.5).
 SUGGESTION_CUTOFF = 0.6
+# Times are float64: near |t| = T adjacent doubles are numpy.spacing(T) apart (2.2e-16 T),
+# and the solver's root finder brackets an event instant to rtol = 1e-10 of |t| (optimistix
+# Bisection, engine/solve.py), 1e-10 / 2.2e-16 = 4.5e5 spacings. A time value (a period, an
+# interval, a delay) shorter than that bracket cannot tell its two ends apart: it must span
+# TIME_SPACINGS = 2**20 (1.05e6) spacings, the power of two above 4.5e5. (Measured on
+# [1e6, 1e6 + 2e-3] s, spacing 1.16e-10 s: a sampling period of 1e-7 s, 862 spacings, took
+# 4 samples and then none, its next instant at or before the one just located; 2e-7 s kept
+# time.)
+TIME_SPACINGS = 2**20
+# The most instants one time value may imply on the horizon (periodic sends, control
+# samples, impulses). Each instant restarts the solve, about 1 ms on this project's runs
+# (net-lossy: 1.1e4 instants in 9.5 s), and takes at least one step: 1e7 instants are hours
+# of solving and five times the default step budget (solver.max_steps = 2e6), and stay far
+# below the int32 counters of events and message numbers (2**31 = 2.1e9).
+MAX_INSTANTS = 10**7
 
 
 def is_real(value) -> bool:
@@ -175,3 +190,47 @@ def bounded_count(count: float, field: str, *, limit: int,
         tail = f"; {hint}" if hint else ""
         raise error(f"{field}: {shown_count} {what}; expected at most {limit:,}{tail}")
     return int(count)
+
+
+def time_resolution(t_span=None, floor: float = 0.0) -> float:
+    """The shortest time value [s] the horizon ``t_span`` = (t0, t1) resolves: the larger of
+    ``floor`` (the caller's tolerance for one instant: instants closer than it are one) and
+    ``TIME_SPACINGS`` float64 spacings at max(|t0|, |t1|). ``t_span`` None: ``floor``."""
+    if t_span is None:
+        return float(floor)
+    top = max(abs(float(t_span[0])), abs(float(t_span[1])))
+    return max(float(floor), TIME_SPACINGS * float(np.spacing(top)))
+
+
+def time_value(value, field: str, *, t_span=None, floor: float = 0.0,
+               error: type[Exception] = ValueError, zero: bool = False, instants: str = "",
+               interval: float | None = None, hint: str = "") -> float:
+    """``value`` (a time [s]: a period, an interval, a delay) as a float, checked: a finite
+    number > 0 (>= 0 with ``zero``, 0 then meaning none) and not below
+    :func:`time_resolution` of ``t_span`` and ``floor``. With ``instants`` (what one instant
+    is, e.g. "control samples"), the number of instants it implies on the horizon,
+    (t1 - t0) / ``interval`` (``value`` unless given), is at most ``MAX_INSTANTS``; ``hint``
+    says what to do instead (default: a longer value or a shorter horizon)."""
+    value = real(value, field, error=error, **({"ge": 0} if zero else {"gt": 0}))
+    if zero and value == 0:
+        return value
+    least = time_resolution(t_span, floor)
+    if value < least:
+        either = "0 or " if zero else ""
+        if t_span is None:
+            why = f"instants closer than {floor:g} s are one event"
+        else:
+            t0, t1 = (float(t) for t in t_span)
+            top = max(abs(t0), abs(t1))
+            why = (f"the time resolution of the horizon [{t0:g}, {t1:g}] s: instants closer "
+                   f"than {floor:g} s are one event, and {TIME_SPACINGS:,} float64 spacings "
+                   f"at |t| = {top:g} s are {TIME_SPACINGS * float(np.spacing(top)):.3g} s")
+        raise error(f"{field} = {value!r} s: shorter than {least:.3g} s, {why}; expected "
+                    f"{either}>= {least:.3g} s")
+    if instants and t_span is not None:
+        t0, t1 = (float(t) for t in t_span)
+        count = (t1 - t0) / (value if interval is None else interval)
+        bounded_count(count, f"{field} = {value:g} s", limit=MAX_INSTANTS, error=error,
+                      what=f"{instants} on the horizon [{t0:g}, {t1:g}] s",
+                      hint=hint or "use a longer one or a shorter horizon")
+    return value

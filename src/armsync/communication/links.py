@@ -35,13 +35,22 @@ Every rule but the two streams keeps a minimum time between messages (``period``
 (Gilbert-Elliott) burst loss (``[...burst]``: each receiver channel's state goes good -> bad
 with probability ``enter`` and bad -> good with ``leave`` at each message, which is lost
 with probability ``loss`` in the good state and ``loss_bad`` in the bad one); the messages listed
-in ``drop`` lost (by receiver and message number); the payload rounded to multiples of
+in ``drop`` lost (``[agent, number]`` on the leader's channels, ``[sender, receiver,
+number]`` on the neighbours'); the payload rounded to multiples of
 ``quantum``. Message 0 is the value at t0, which every receiver has at t0 (never lost); a
 sender numbers its later messages 1, 2, ... A message sent at t_s arrives at t_s + delay and
 is used from then on, with its time stamp t_s (an extrapolating predictor makes up for the
 delay). A channel holds one message in flight, so the delay must not exceed the minimum
 time between messages. Random draws come from a counter-based generator (the seed, the
 receiver and the message number), so the same seed gives the same run.
+
+Every time field (period, offset, min_interval, max_interval, delay, delay_max, refresh,
+threshold_time) is refused below the horizon's time resolution
+(:func:`armsync.validate.time_value`: ``TIME_TOL``, or 2**20 float64 spacings at the
+horizon's largest |t|): a shorter period's next instant would fall at or before the instant
+just located, where no crossing is ever seen again and the sender stops for good. A period
+(and a random rule's mean interval, a refresh) implying more than ``MAX_INSTANTS`` sends on
+the horizon is refused too.
 """
 
 from __future__ import annotations
@@ -55,7 +64,7 @@ import numpy as np
 
 from armsync.communication.predictors import PREDICTORS
 from armsync.errors import ScenarioError
-from armsync.validate import is_integral, no_unknown, real
+from armsync.validate import is_integral, no_unknown, real, time_value
 
 RULES = ("continuous", "schedule", "periodic", "event", "random", "dynamic", "self")
 STREAMS = ("continuous", "schedule")
@@ -198,18 +207,35 @@ class Link(eqx.Module):
                     "threshold_time", "refresh"):
             if key in table and key not in allowed:
                 raise ScenarioError(f"{field}.{key}: does not apply to send = {rule!r}")
-        period = number("period", 1.0, gt=0)
-        offset = number("offset", 0.0, ge=0)
+
+        def timed(key, default, **checks):
+            """A time field, checked against the horizon's resolution (and a count of the
+            instants it implies): the default's too, named as such."""
+            name = f"{field}.{key}" if key in table else f"{field}.{key} (default)"
+            return time_value(table.get(key, default), name, t_span=t_span, floor=TIME_TOL,
+                              error=ScenarioError, **checks)
+
+        period = (timed("period", 1.0, instants="sends", hint="use a longer period or a "
+                        "shorter horizon") if rule == "periodic" else 1.0)
+        offset = timed("offset", 0.0, zero=True)
         threshold = number("threshold", 0.0, ge=0)
         relative = number("relative", 0.0, ge=0)
         # 1 ms, the reference stream's period, unless given: the least time between events.
-        min_interval = number("min_interval", 1e-3, gt=0)
+        min_interval = (timed("min_interval", 1e-3) if rule not in ("continuous", "schedule",
+                                                                    "periodic") else 1e-3)
         max_interval = number("max_interval", min_interval, gt=0)
         if rule == "random" and not max_interval >= min_interval:
             raise ScenarioError(f"{field}.max_interval = {max_interval:g}: expected >= "
                                 f"min_interval = {min_interval:g}")
-        delay = number("delay", 0.0, ge=0)
-        delay_max = number("delay_max", delay, ge=0)
+        if rule == "random":  # intervals uniform in [min, max]: the mean sets the count
+            timed("max_interval", min_interval, instants="sends on average (intervals "
+                  "uniform in [min_interval, max_interval])",
+                  interval=0.5 * (min_interval + max_interval),
+                  hint="use longer intervals or a shorter horizon")
+        delay = timed("delay", 0.0, zero=True)
+        delay_max = timed("delay_max", delay, zero=True)
+        # The key the user wrote for the longest delay, for the messages about it.
+        longest = "delay_max" if "delay_max" in table else "delay"
         if delay_max < delay:
             raise ScenarioError(f"{field}.delay_max = {delay_max:g}: expected >= delay = "
                                 f"{delay:g}")
@@ -223,8 +249,10 @@ class Link(eqx.Module):
                                 "(the decaying part of the threshold needs both)")
         decaying = "threshold_initial" in table
         threshold_initial = number("threshold_initial", 0.0, ge=0)
-        threshold_time = number("threshold_time", 1.0, gt=0)
-        refresh = number("refresh", 1.0, gt=0) if "refresh" in table else None
+        threshold_time = timed("threshold_time", 1.0) if decaying else 1.0
+        refresh = (timed("refresh", 1.0, instants="refresh sends at least",
+                         hint="use a longer refresh or a shorter horizon")
+                   if "refresh" in table else None)
         if refresh is not None and refresh < min_interval:
             raise ScenarioError(f"{field}.refresh = {refresh:g} s: expected >= min_interval "
                                 f"= {min_interval:g} s")
@@ -248,11 +276,11 @@ class Link(eqx.Module):
                                 "with period = 0.001 is the 1 kHz stream as messages)")
         spacing = period if rule == "periodic" else min_interval
         if rule not in STREAMS and delay_max > spacing + TIME_TOL:
-            raise ScenarioError(f"{field}.delay = {delay_max:g} s: longer than the least time "
-                                f"between messages ({spacing:g} s); a channel holds one "
+            raise ScenarioError(f"{field}.{longest} = {delay_max:g} s: longer than the least "
+                                f"time between messages ({spacing:g} s); a channel holds one "
                                 "message in flight")
         if t_span is not None and delay_max >= t_span[1] - t_span[0]:
-            raise ScenarioError(f"{field}.delay = {delay_max:g} s: not shorter than the "
+            raise ScenarioError(f"{field}.{longest} = {delay_max:g} s: not shorter than the "
                                 f"horizon ({t_span[1] - t_span[0]:g} s)")
         seed = table.get("seed", 0)
         if not is_integral(seed) or not 0 <= seed < 2**32:
@@ -294,25 +322,46 @@ def _burst(table, field: str):
             for key in ("enter", "leave", "loss_bad")}
 
 
+def _drop_shape(receiver_names, field: str) -> tuple[int, str]:
+    """(how many integers name a channel, the shape of one ``drop`` entry for messages):
+    ``[agent, message]`` on the leader's channels (named by the receiving agent),
+    ``[sender, receiver, message]`` on the neighbours' (named by the edge). With no channel
+    to go by, the bank's name (``....leader.drop``) says which."""
+    keys = list(receiver_names)
+    leader = len(keys[0]) == 1 if keys else field.split(".")[-2:-1] == ["leader"]
+    if leader:
+        return 1, ("[agent, message number] (the leader's message number, from 1, lost on "
+                   "its channel to that agent; e.g. [2, 5])")
+    return 2, ("[sender, receiver, message number] (the sender's message number, from 1, "
+               "lost on the edge sender -> receiver; e.g. [1, 4, 5])")
+
+
 def _drops(value, field: str, receiver_names) -> np.ndarray:
-    """``drop = [[receiver..., number], ...]`` -> (K, 2) (receiver index, message number)."""
+    """``drop = [[receiver..., number], ...]`` -> (K, 2) (receiver index, message number):
+    ``[agent, number]`` on the leader's bank, ``[sender, receiver, number]`` on the
+    neighbours' (:func:`_drop_shape`)."""
+    arity, shape = _drop_shape(receiver_names, field)
     if not isinstance(value, list):
-        raise ScenarioError(f"{field} = {value!r}: expected a list of [receiver, message] "
-                            "entries")
+        raise ScenarioError(f"{field} = {value!r}: expected a list of entries, each "
+                            f"{shape}")
     rows = []
     for k, entry in enumerate(value, start=1):
-        if (not isinstance(entry, list) or len(entry) < 2
+        if (not isinstance(entry, list) or len(entry) != arity + 1
                 or not all(is_integral(v) for v in entry)):
-            raise ScenarioError(f"{field}[{k}] = {entry!r}: expected integers [receiver, "
-                                "message number] (neighbours: [sender, receiver, number])")
+            raise ScenarioError(f"{field}[{k}] = {entry!r}: expected {arity + 1} integers "
+                                f"{shape}")
         *who, index = entry
         receiver = receiver_names.get(tuple(int(w) for w in who))
         if receiver is None:
+            names = ", ".join("->".join(map(str, n)) for n in receiver_names) or "none"
+            kind = "agents with a leader channel" if arity == 1 else "edges"
             raise ScenarioError(f"{field}[{k}] = {entry!r}: no channel "
-                                f"{'->'.join(str(w) for w in who)}; expected one of "
-                                f"{', '.join('->'.join(map(str, n)) for n in receiver_names)}")
+                                f"{'leader->' if arity == 1 else ''}"
+                                f"{'->'.join(str(w) for w in who)}; expected {shape}, with "
+                                f"one of the {kind}: {names}")
         if index < 1:
             raise ScenarioError(f"{field}[{k}] = {entry!r}: message numbers start at 1 "
-                                "(message 0, the value at t0, is never lost)")
+                                f"(message 0, the value at t0, is never lost); expected "
+                                f"{shape}")
         rows.append((receiver, int(index)))
     return np.asarray(rows, dtype=np.int64).reshape(-1, 2)

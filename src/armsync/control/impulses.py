@@ -12,7 +12,9 @@ velocity on its reference velocity r_i of eq. (5) at once (s_i+ = 0 with the exa
 inverse); ``gain`` in (0, 2) shrinks |s_i| at each impulse. The effort integral counts the
 continuous torques only (an impulse has no finite |u|^2). With ``control.continuous_torque
 = false`` the impulses are the only control (impulsive control proper); otherwise they add
-to law (9)/(28).
+to law (9)/(28). The period is refused below the horizon's time resolution and above
+``MAX_INSTANTS`` impulses (:func:`armsync.validate.time_value`), as a sampling period is
+(:mod:`armsync.control.sampling`).
 
 At an instant with messages the order is: arrivals, the leader's sends, the impulse (with
 the x_d just received), the agents' sends of s_j (after the jump), the control sample.
@@ -25,8 +27,9 @@ from collections.abc import Mapping
 import equinox as eqx
 import jax.numpy as jnp
 
+from armsync.communication.links import TIME_TOL
 from armsync.errors import ScenarioError
-from armsync.validate import no_unknown, real
+from armsync.validate import no_unknown, real, time_value
 
 IMPULSE_KEYS = frozenset({"period", "gain", "coupling"})
 
@@ -39,13 +42,18 @@ class Impulses(eqx.Module):
     coupling: jnp.ndarray
 
     @classmethod
-    def from_table(cls, table, field: str) -> Impulses:
+    def from_table(cls, table, field: str, t_span=None) -> Impulses:
+        """The impulses of ``[control.impulses]``, validated; ``t_span`` the horizon (t0, t1),
+        which the period must resolve and not divide into more than ``MAX_INSTANTS``
+        impulses (:func:`armsync.validate.time_value`; None: only ``TIME_TOL`` is checked)."""
         if not isinstance(table, Mapping):
             raise ScenarioError(f"{field} = {table!r}: expected a table")
         no_unknown(table, field, IMPULSE_KEYS, error=ScenarioError)
         if "period" not in table:
             raise ScenarioError(f"{field}.period: missing; the time between impulses [s]")
-        period = real(table["period"], f"{field}.period", error=ScenarioError, gt=0)
+        period = time_value(table["period"], f"{field}.period", t_span=t_span, floor=TIME_TOL,
+                            error=ScenarioError, instants="impulses",
+                            hint="use a longer period or a shorter horizon")
         gain = real(table.get("gain", 1.0), f"{field}.gain", error=ScenarioError, ge=0)
         if gain >= 2:
             raise ScenarioError(f"{field}.gain = {gain:g}: expected a number in [0, 2) (2 "

@@ -8,7 +8,12 @@ standard deviations ``noise_q`` [rad] and ``noise_dq`` [rad/s], drawn per sample
 joint from a counter-based generator seeded by ``seed``), computes the coupling and control
 torques from the measurement and what its channels hold at that instant, and applies them
 unchanged until the next sample (a zero-order hold). In rest time with ``rest = "off"`` the
-held torques are not applied.
+held torques are not applied. The next sample is due at the scheduled instant plus h (no
+drift), so h must exceed the precision of a located instant: a shorter h puts the next
+sample at or before the one just taken, where the solver never sees a crossing again and
+the first sample's torques are held for the rest of the run. The period is therefore
+refused below the horizon's time resolution and above ``MAX_INSTANTS`` samples
+(:func:`armsync.validate.time_value`).
 
 **Saturation.** With ``torque_limit`` tau_max each joint's total torque
 coupling_ij + u_ij is clipped to [-tau_max, tau_max]; the coupling torque is reported as
@@ -23,8 +28,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from armsync.communication.links import TIME_TOL
 from armsync.errors import ScenarioError
-from armsync.validate import is_integral, no_unknown, real
+from armsync.validate import is_integral, no_unknown, real, time_value
 
 SAMPLING_KEYS = frozenset({"period", "noise_q", "noise_dq", "seed"})
 
@@ -38,13 +44,18 @@ class Sampler(eqx.Module):
     key: jnp.ndarray
 
     @classmethod
-    def from_table(cls, table, field: str) -> Sampler:
+    def from_table(cls, table, field: str, t_span=None) -> Sampler:
+        """The sampler of ``[control.sampling]``, validated; ``t_span`` the horizon (t0, t1),
+        which the period must resolve and not sample more than ``MAX_INSTANTS`` times
+        (:func:`armsync.validate.time_value`; None: only ``TIME_TOL`` is checked)."""
         if not isinstance(table, Mapping):
             raise ScenarioError(f"{field} = {table!r}: expected a table")
         no_unknown(table, field, SAMPLING_KEYS, error=ScenarioError)
         if "period" not in table:
             raise ScenarioError(f"{field}.period: missing; the control period [s], e.g. 0.001")
-        period = real(table["period"], f"{field}.period", error=ScenarioError, gt=0)
+        period = time_value(table["period"], f"{field}.period", t_span=t_span, floor=TIME_TOL,
+                            error=ScenarioError, instants="control samples",
+                            hint="use a longer period or a shorter horizon")
         noise_q = real(table.get("noise_q", 0.0), f"{field}.noise_q", error=ScenarioError,
                        ge=0)
         noise_dq = real(table.get("noise_dq", 0.0), f"{field}.noise_dq", error=ScenarioError,
