@@ -113,6 +113,19 @@ def test_the_scheduler_http_server_serves_no_route_a_sweep_does_not_need(sweep_c
     assert refused.value.code == 404
 
 
+def test_the_worker_http_servers_serve_nothing(sweep_cluster):
+    runner, _ = sweep_cluster
+    workers = runner.client.scheduler_info(n_workers=-1)["workers"].values()
+    ports = [w["services"]["dashboard"] for w in workers]
+    assert ports
+    for port in ports:
+        for route in ("health", "metrics", "statics/css/base.css"):
+            with pytest.raises(urllib.error.HTTPError) as refused:
+                urllib.request.urlopen(f"http://{LOOPBACK}:{port}/{route}",
+                                       timeout=REFUSAL_WAIT_S)
+            assert refused.value.code == 404
+
+
 def test_a_scheduler_client_takes_its_certificate_from_the_dask_configuration(sweep_cluster):
     runner, _ = sweep_cluster
     ours = runner.client.security
