@@ -55,8 +55,9 @@ CATALOGUE = [
     ("show folder", "scenario 'folder' is a folder: expected a TOML file or a built-in name"),
     ("run folder --out o", "scenario 'folder' is a folder"),
     # --- a run's folder is replaced whole: never one that holds other things ----------
-    ("run paper-fig4 --out notarun", "--out 'notarun' is a folder that was not written by "
-                                     "`armsync run` (it holds notes.txt"),
+    ("run paper-fig4 --out notarun", "--out 'notarun' is not a run folder that armsync may "
+                                     "replace (no manifest.json; notes.txt: not written by "
+                                     "armsync)"),
     ("run paper-fig4 --out .", "--out '.' holds the working directory"),
     # --- the size of result.nc, estimated before simulating ---------------------------
     ("run tiny-save-dt.toml --out o", "output.save_dt = 1e-07 s: result.nc would be about "

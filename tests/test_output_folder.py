@@ -20,8 +20,9 @@ import pytest
 import armsync.result
 import armsync.scenario
 from armsync.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, main
-from armsync.io import (MANIFEST, atomic_write, clean_leftovers, manifest_problems,
-                        staged_folder, swap_folder)
+from armsync.io import (MANIFEST, STAGING_FILE, FolderError, atomic_write, clean_leftovers,
+                        manifest_problems, replace_problems, staged_folder, swap_folder,
+                        write_manifest)
 from armsync.report.run_outputs import estimate_result_bytes, write_run_folder
 from armsync.result_io import load_result
 from armsync.scenario import load_scenario, run_scenario
@@ -71,12 +72,24 @@ def run_cli(argv, capsys) -> tuple[int, str, str]:
 
 
 def test_a_second_run_replaces_the_folder_whole(short_file, tmp_path, capsys):
+    """What armsync wrote into the folder after the run (a figure: added to the manifest
+    by atomic_write) goes with it; a file written by hand stops the second run."""
     out = tmp_path / "run"
     code, _, err = run_cli(["run", short_file, "--out", out, "--csv", "--quiet"], capsys)
     assert code == EXIT_OK, err
-    first = json.loads((out / MANIFEST).read_text())["files"]
-    assert set(first) == {"result.nc", "result.csv", "metrics.json"}
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["schema"] == "armsync/run-folder"
+    assert set(manifest["files"]) == {"result.nc", "result.csv", "metrics.json"}
+    atomic_write(out / "figures" / "errors.png", lambda tmp: Path(tmp).write_bytes(b"png"))
+    assert "figures/errors.png" in json.loads((out / MANIFEST).read_text())["files"]
     (out / "notes.txt").write_text("written by hand into the run folder\n")
+    before = listing(out)
+
+    code, _, err = run_cli(["run", short_file, "--out", out, "--quiet"], capsys)
+    assert code == EXIT_BAD_INPUT
+    assert "notes.txt: not in its manifest" in err
+    assert listing(out) == before
+    (out / "notes.txt").unlink()
 
     code, stdout, err = run_cli(["run", short_file, "--out", out, "--quiet"], capsys)
     assert code == EXIT_OK, err
@@ -163,7 +176,7 @@ def test_a_sigkill_during_the_write_leaves_the_old_folder_and_a_leftover_the_nex
     assert sorted((out.parent / left[0]).iterdir()) != []  # the half-made new folder
     assert listing(out) == before
     # and what atomic_write leaves when killed inside the folder (issue 17's 329 MB file)
-    (out / ".result.nc.abc123.tmp").write_bytes(b"half a file")
+    (out / ".result.nc.abc12345.armsync-tmp").write_bytes(b"half a file")
 
     said = []
     write_run_folder(result, out, settle_time=SHORT_T0, csv=True, log=said.append)
@@ -171,7 +184,7 @@ def test_a_sigkill_during_the_write_leaves_the_old_folder_and_a_leftover_the_nex
     assert manifest_problems(out) == []
     assert sorted(listing(out)) == ["manifest.json", "metrics.json", "result.csv",
                                     "result.nc"]
-    assert len(said) == 1 and left[0] in said[0] and ".result.nc.abc123.tmp" in said[0]
+    assert len(said) == 1 and left[0] in said[0] and ".result.nc.abc12345.armsync-tmp" in said[0]
 
 
 def test_a_kill_between_the_two_renames_is_repaired(tmp_path):
@@ -182,11 +195,18 @@ def test_a_kill_between_the_two_renames_is_repaired(tmp_path):
     aside = tmp_path / ".run.old-x1"
     aside.mkdir()
     (aside / "result.nc").write_text("old")
+    write_manifest(aside)
     (tmp_path / ".run.tmp-x2").mkdir()
+    (tmp_path / ".run.tmp-x2" / STAGING_FILE).touch()
+    # the same names, not armsync's: a user's folder and file stay
+    (tmp_path / ".run.tmp-mine").mkdir()
+    (tmp_path / ".run.tmp-mine" / "thesis.tex").write_text("draft")
+    (tmp_path / ".run.old-notes").write_text("mine")
     handled = clean_leftovers(out)
     assert sorted(p.name for p in handled) == [".run.tmp-x2", "run"]
-    assert listing(out) == {"result.nc": b"old"}
-    assert siblings(out) == []
+    assert listing(out) == {"manifest.json": (out / MANIFEST).read_bytes(),
+                            "result.nc": b"old"}
+    assert siblings(out) == [".run.old-notes", ".run.tmp-mine"]
 
 
 def test_swap_folder_replaces_and_staged_folder_cleans_up_on_error(tmp_path):
@@ -196,15 +216,64 @@ def test_swap_folder_replaces_and_staged_folder_cleans_up_on_error(tmp_path):
     new = tmp_path / ".out.tmp-1"
     new.mkdir()
     (new / "fresh.nc").write_text("new")
-    assert swap_folder(new, out) == out
-    assert listing(out) == {"fresh.nc": b"new"}
+    write_manifest(new)
+    assert swap_folder(new, out) == out  # the primitive: it checks nothing
+    after = listing(out)
+    assert sorted(after) == ["fresh.nc", "manifest.json"]
     assert not new.exists()
     with pytest.raises(KeyboardInterrupt):
         with staged_folder(out) as staging:
             (staging / "half.nc").write_text("half")
             raise KeyboardInterrupt
-    assert listing(out) == {"fresh.nc": b"new"}
+    assert listing(out) == after
     assert siblings(out) == []
+
+
+@pytest.mark.parametrize("foreign", [
+    {"metrics.json": '{"accuracy": 0.93}', "thesis.tex": "draft"},     # the issue's case
+    {"manifest.json": '{"name": "my web app", "icons": []}', "index.html": "<p>"},
+    {"result.nc": "not armsync's"},
+    {"manifest.json": '{"schema": "armsync/run-folder", "files": {}}', "thesis.tex": "x"},
+])
+def test_a_folder_armsync_did_not_write_is_never_replaced(tmp_path, foreign):
+    out = tmp_path / "v"
+    out.mkdir()
+    for name, text in foreign.items():
+        (out / name).write_text(text)
+    before = listing(out)
+    with pytest.raises(FolderError, match="is not a run folder that armsync may replace"):
+        with staged_folder(out):
+            raise AssertionError("never reached: refused before anything is written")
+    assert listing(out) == before
+    assert siblings(out) == []
+
+
+def test_a_run_folder_changed_by_hand_is_refused_naming_the_change(tmp_path):
+    out = tmp_path / "run"
+    with staged_folder(out) as staging:
+        (staging / "result.csv").write_text("1,2\n")
+    (out / "result.csv").write_text("1,3\n")  # edited: not what armsync wrote
+    (out / "link").symlink_to(tmp_path)
+    assert replace_problems(out) == [
+        "result.csv: changed since armsync wrote it (size or SHA-256 differs from its "
+        "manifest)", "link: not a regular file (a link, FIFO or device)"]
+    (out / "link").unlink()
+    (out / "result.csv").unlink()  # a listed file removed: nothing is lost by replacing
+    assert replace_problems(out) == []
+
+
+def test_a_file_added_while_the_run_computes_keeps_both_folders(tmp_path):
+    out = tmp_path / "run"
+    with staged_folder(out) as staging:
+        (staging / "result.nc").write_text("first")
+    with pytest.raises(FolderError, match="changed while the run was computing"):
+        with staged_folder(out) as staging:
+            (staging / "result.nc").write_text("second")
+            (out / "thesis.tex").write_text("written meanwhile")
+    assert (out / "thesis.tex").read_text() == "written meanwhile"
+    assert (out / "result.nc").read_text() == "first"
+    kept = tmp_path / "run.new-1"
+    assert (kept / "result.nc").read_text() == "second" and manifest_problems(kept) == []
 
 
 @pytest.mark.parametrize("signum, code, word", [(signal.SIGTERM, EXIT_TERMINATED, "SIGTERM"),

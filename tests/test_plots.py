@@ -51,7 +51,7 @@ def assert_png(path, *, min_width=400):
     # Not a blank canvas: a real figure has many distinct colours (packed RGB, fast to count).
     rgb = (img[..., :3] * 255).astype(np.uint32)
     assert np.unique(rgb[..., 0] << 16 | rgb[..., 1] << 8 | rgb[..., 2]).size > 50
-    assert not list(path.parent.glob(".*.tmp")), "temporary file left behind"
+    assert not list(path.parent.glob(".*.armsync-tmp")), "temporary file left behind"
     assert path.stat().st_mode & 0o044 == 0o044, "figure not readable by group/others"
 
 

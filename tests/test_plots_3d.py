@@ -80,7 +80,7 @@ def assert_png(path):
     assert path.exists() and path.stat().st_size > 20_000, path
     img = imread(path)
     assert img.ndim == 3 and img.shape[1] > 800 and img.shape[0] > 300  # the schedule: 390
-    assert not list(path.parent.glob(".*.tmp"))
+    assert not list(path.parent.glob(".*.armsync-tmp"))
 
 
 # --- plot_paths_3d ----------------------------------------------------------------------

@@ -57,3 +57,9 @@ class SimulationError(ArmsyncError, RuntimeError):
 
 class DesignError(ArmsyncError, ValueError):
     """Bad input to a design computation (bounds, Theorem 4.1 check, synthesis)."""
+
+
+class FolderError(ArmsyncError, ValueError):
+    """An output folder cannot be written as asked: it holds what armsync did not write (it
+    would be lost), a file name made from user text would leave it, or it changed while a
+    run was computing."""

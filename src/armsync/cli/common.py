@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from armsync.errors import ArmsyncError
+from armsync.io import refuse_unless_replaceable
 
 EXIT_OK, EXIT_RUN_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 # The shell's convention for a process ended by a signal: 128 + the signal's number.
@@ -27,11 +28,6 @@ EXIT_BROKEN_PIPE = 128 + 13                 # 141 (SIGPIPE): the reader of stdou
 EXIT_CODES = ("exit codes: 0 success; 1 a run stopped early with a status (results are still "
               "written); 2 bad input; 130/143 interrupted by SIGINT/SIGTERM (nothing "
               "half-written is left)")
-
-# The files a folder written by `armsync run` may hold: a folder with one of them may be
-# replaced whole by another run; any other non-empty folder is refused as --out.
-RUN_FOLDER_MARKS = ("manifest.json", "result.nc", "metrics.json")
-
 
 def add_command(sub, name: str, *, help: str, examples: str, func, exits: bool = True):
     """A subparser whose --help ends with ``examples`` (one command a line) and, for a
@@ -52,8 +48,9 @@ def check_out(path, *, kind: str = "folder", flag: str = "--out",
     folder. Either way the nearest existing folder on the way to it must be writable (what
     is missing gets created there), and no file may stand where a folder is needed.
     ``replaces`` (``armsync run``, whose folder is swapped in whole): an existing folder
-    must be empty or a run folder (it holds one of ``RUN_FOLDER_MARKS``), and must not hold
-    the working directory, so that no unrelated file is ever removed.
+    must be one that armsync may replace (:func:`armsync.io.replace_problems`: empty, or a
+    run folder exactly as armsync wrote it), and must not hold the working directory, so
+    that no file armsync did not write is ever removed.
 
     Returns ``path`` as a Path; raises ArmsyncError naming ``flag``, the path and what was
     expected.
@@ -95,13 +92,7 @@ def _check_replaceable(out: Path, shown: str):
     if out.resolve() == here or out.resolve() in here.parents:
         raise ArmsyncError(f"{shown} holds the working directory; expected a folder of its "
                            "own, which is replaced whole by each run")
-    entries = [p.name for p in out.iterdir()]
-    if entries and not any(mark in entries for mark in RUN_FOLDER_MARKS):
-        shown_entries = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
-        raise ArmsyncError(f"{shown} is a folder that was not written by `armsync run` (it "
-                           f"holds {shown_entries} and no {' or '.join(RUN_FOLDER_MARKS)}); "
-                           "each run replaces its folder whole, so expected a new, empty or "
-                           "run folder")
+    refuse_unless_replaceable(out, shown=shown)
 
 
 def finite_number(text: str) -> float:
