@@ -146,12 +146,14 @@ def test_folders_that_are_not_this_sweeps_are_refused(tmp_path):
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "sweep.json").write_text("{not json")
-    with pytest.raises(ScenarioError, match="sweep.json: cannot be read"):
+    with pytest.raises(ScenarioError, match="its sweep.json cannot be read"):
         sweep(broken)
     afile = tmp_path / "afile"
     afile.write_text("x")
-    with pytest.raises(ScenarioError, match="is a file"):
+    with pytest.raises(ScenarioError, match="is not a folder"):
         sweep(afile)
+    for folder in (legacy, broken):  # refused before anything was written
+        assert sorted(p.name for p in folder.iterdir()) == ["sweep.json"]
 
 
 def test_the_summary_holds_quantiles_worst_runs_and_counts(done):

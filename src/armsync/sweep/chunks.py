@@ -12,17 +12,72 @@ folder that holds a different sweep is refused naming what differs
 
 from __future__ import annotations
 
+import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
 
 from armsync.errors import ArmsyncError
-from armsync.io import atomic_write, file_digest, write_json
+from armsync.io import (MANIFEST, TEMP_SUFFIX, atomic_write, file_digest, folder_entries,
+                        read_manifest, write_json)
 
 CHUNK_DIR = "chunks"
+SWEEP_FILE = "sweep.json"
+# What marks a sweep.json as armsync's own: a folder is used for a sweep only when it is
+# new, empty, or holds a sweep.json with this schema (sweep_folder_problems).
+SWEEP_SCHEMA = "armsync/sweep-folder"
+# The temporary files armsync.io.atomic_write leaves when killed (armsync.io.TEMPORARY),
+# for the names a sweep writes: the only files a sweep removes (clean_sweep_leftovers).
+SWEEP_TEMPORARY = re.compile(r"\.(sweep\.json|runs\.parquet|(chunk-\d{5}|retry-\d{7})"
+                             r"\.(parquet|json))\.[a-z0-9_]{8}" + re.escape(TEMP_SUFFIX))
 # Columns that describe how a row was computed, not the run: left out of comparisons.
 TIMING_COLUMNS = ("compile_s", "chunk_run_s")
+
+
+def sweep_folder_problems(out) -> list[str]:
+    """Why the folder ``out`` cannot hold a sweep: an empty list where it does not exist,
+    holds no file (empty folders only), or holds armsync's ``sweep.json`` (with
+    ``"schema": SWEEP_SCHEMA``; whether it is *this* sweep is checked against its identity
+    later). Otherwise one phrase a problem, naming what is there: a folder of someone
+    else's files must never receive chunk files or lose its ``*.tmp`` files, and a run
+    folder (``armsync run``) is not a sweep's."""
+    out = Path(out)
+    if not out.is_dir() or out.is_symlink():
+        return [] if not out.exists() and not out.is_symlink() else [f"{out} is not a folder"]
+    files, others = folder_entries(out)
+    if not files and not others:
+        return []
+    if SWEEP_FILE in files:
+        try:
+            record = json.loads((out / SWEEP_FILE).read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as err:
+            return [f"its sweep.json cannot be read ({err})"]
+        if isinstance(record, dict) and record.get("schema") == SWEEP_SCHEMA:
+            return []
+        return [f"its sweep.json is not armsync's (no \"schema\": \"{SWEEP_SCHEMA}\"; an "
+                "older armsync's sweep cannot be resumed)"]
+    if MANIFEST in files and read_manifest(out) is not None:
+        return ["it is the folder of a run (`armsync run`), not of a sweep"]
+    shown = [*files, *others]
+    return ["no sweep.json", f"it holds {', '.join(shown[:6])}"
+            + (f" and {len(shown) - 6} more" if len(shown) > 6 else "")]
+
+
+def clean_sweep_leftovers(out) -> list[Path]:
+    """Remove the temporary files a killed write of a sweep left in ``out`` and
+    ``out/chunks`` (names matching SWEEP_TEMPORARY only: nothing else is touched); returns
+    the paths removed."""
+    removed = []
+    for folder in (Path(out), Path(out) / CHUNK_DIR):
+        if not folder.is_dir():
+            continue
+        for entry in os.scandir(folder):
+            if SWEEP_TEMPORARY.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
 
 
 def chunk_name(index: int) -> str:
@@ -78,8 +133,6 @@ def write_record(out, name: str, record: dict) -> Path:
 def read_record(out, name: str) -> dict | None:
     """The record beside ``chunks/NAME.parquet``, or None if there is none or it does not
     parse (then the file is run again)."""
-    import json
-
     path = record_path(out, name)
     try:
         record = json.loads(path.read_text())
@@ -134,8 +187,6 @@ def sweep_identity(*, scenario_raw: dict, source, varies: list, runs: int, seed:
     messages) and in full (``vary_specs``: ``linspace(100, 400, 8)`` has values that 6
     digits do not tell apart from others). Returned as it reads back from JSON (lists, no
     NaN or inf), so that a folder's identity compares equal to a new one."""
-    import json
-
     from armsync.io import json_text
 
     raw = dict(scenario=scenario_raw, source=None if source is None else str(source),

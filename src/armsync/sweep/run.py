@@ -25,14 +25,17 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
+import tempfile
 import time
 from pathlib import Path
 
 from armsync.errors import ScenarioError
-from armsync.io import clean_leftovers, write_json
+from armsync.io import write_json
 from armsync.scenario.schema import Scenario
-from armsync.sweep.chunks import (check_file, chunk_name, join_rows, read_record, retry_name,
-                                  sweep_differences, sweep_identity)
+from armsync.sweep.chunks import (SWEEP_FILE, SWEEP_SCHEMA, check_file, chunk_name,
+                                  clean_sweep_leftovers, join_rows, read_record, retry_name,
+                                  sweep_differences, sweep_folder_problems, sweep_identity)
 from armsync.sweep.metrics import TRAFFIC_COLUMNS, chunk_metrics, traffic_columns
 from armsync.sweep.plan import START_MARGIN, SweepPlan, effective_raw, plan_sweep
 from armsync.sweep.progress import SweepProgress, sweep_statistics
@@ -163,9 +166,10 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
     if time_budget is not None and not (is_real(time_budget) and math.isfinite(time_budget)
                                         and time_budget > 0):
         raise ScenarioError(f"--time-budget {time_budget!r}: expected a number of seconds > 0")
+    check_sweep_folder(out_dir)
     plan = plan_sweep(scenario, varies, runs=runs, seed=seed)
     out = _output_folder(out_dir)
-    leftovers = clean_leftovers(out)
+    leftovers = clean_sweep_leftovers(out)
     if leftovers:
         log(f"removed {len(leftovers)} temporary file(s) of an interrupted write in {out}")
     final = int(max_steps or scenario.solver.max_steps)
@@ -174,7 +178,7 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
                               runs=runs, seed=seed, mode=mode, max_steps=final,
                               time_budget=time_budget)
     key = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()
-    manifest = out / "sweep.json"
+    manifest = out / SWEEP_FILE
     old = _folder_sweep(manifest, identity, out)
     in_process = workers == 1 and scheduler is None
     opened = time.perf_counter()
@@ -198,7 +202,7 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
         records, todo, retries = _trusted(
             out, old, n_chunks, log,
             requeue=lambda rec: _requeue(rec, final, first, time_budget, log))
-        summary = dict(key=key, sweep=identity, scenario=scenario.name,
+        summary = dict(schema=SWEEP_SCHEMA, key=key, sweep=identity, scenario=scenario.name,
                        source=identity["source"], varies=identity["varies"],
                        runs_per_point=runs, n_runs=plan.n_runs, seed=seed, mode=mode,
                        chunk_size=size, requested_chunk_size=chunk_size, n_chunks=n_chunks,
@@ -270,17 +274,26 @@ def _chunk_runner(**kw):
     return ChunkRunner(**kw)
 
 
+def check_sweep_folder(out_dir, *, flag: str = "--out"):
+    """Refuse, before anything is computed or written, a folder that cannot hold a sweep
+    (:func:`armsync.sweep.chunks.sweep_folder_problems`: a file, someone else's folder, a
+    run folder, an older armsync's sweep), naming what is there."""
+    problems = sweep_folder_problems(out_dir)
+    if problems:
+        raise ScenarioError(f"{flag} {str(out_dir)!r} is not a sweep's folder "
+                            f"({'; '.join(problems)}); a sweep writes its chunks into a new or "
+                            "empty folder, or resumes the sweep whose sweep.json armsync wrote "
+                            "there: choose another --out")
+
+
 def _output_folder(out_dir) -> Path:
-    """``out_dir`` with its chunks folder made, checked before anything is solved."""
+    """``out_dir`` with its chunks folder made (it may hold a sweep: check_sweep_folder),
+    checked before anything is solved."""
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ScenarioError(f"--out {str(out)!r} is a file; expected a folder (new, or one "
-                            "that holds this sweep)")
+    check_sweep_folder(out)
     try:
         (out / "chunks").mkdir(parents=True, exist_ok=True)
-        probe = out / "chunks" / ".write-test"
-        probe.touch()
-        probe.unlink()
+        os.rmdir(tempfile.mkdtemp(prefix=".armsync-probe-", dir=out / "chunks"))
     except OSError as err:
         raise ScenarioError(f"--out {str(out)!r}: cannot write there ({err.strerror or err})"
                             ) from None
