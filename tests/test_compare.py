@@ -6,6 +6,7 @@ import io
 import json
 import math
 import re
+from pathlib import Path
 from contextlib import redirect_stderr, redirect_stdout
 from types import SimpleNamespace
 
@@ -99,7 +100,9 @@ def test_compare_exits_0_and_prints_one_row_per_scenario(compared):
     # x_d every 0.05 s to each of 3 agents (message 0 at t0 and 29 more: none at t1), s_j
     # streamed.
     assert rows[0][5:9] == ["2", "100", "6090", "0"]
-    assert f"wrote {out / 'compare.json'} and {out / 'compare.png'}" in stdout
+    assert (f"wrote {out / 'compare.json'}, {out / 'compare.png'}, "
+            f"{out / 'leader-periodic-messages.png'}, {out / 'leader-event-messages.png'}"
+            in stdout)
     assert "running leader-periodic" in stderr and "running leader-event" in stderr
 
 
@@ -163,6 +166,29 @@ def test_compare_with_a_stopped_run_exits_1_and_keeps_one_settle_time(files, tmp
     assert data["settle_time"] == 0.5 and data["settle_time_source"] == "--settle-time"
     assert data["rows"][1]["status"] == "max_steps"
     assert (out / "compare.png").is_file()
+
+
+@pytest.mark.parametrize("name", ["../../escape/x", "/tmp/armsync-compare-escape"])
+def test_compare_writes_every_file_inside_out_and_lists_it(files, tmp_path, name):
+    """A scenario's name becomes one safe file-name component (armsync.io.file_component):
+    nothing is written outside --out, absolute names included, and every file is listed."""
+    hostile = files["stopped"].read_text().replace('name = "stopped"', f"name = {name!r}")
+    assert hostile != files["stopped"].read_text()
+    (tmp_path / "in" / "deeper").mkdir(parents=True)
+    path = tmp_path / "in" / "deeper" / "hostile.toml"
+    path.write_text(hostile)
+    out = tmp_path / "in" / "deeper" / "out"
+    code, stdout, stderr = call("compare", files["periodic"], path, "--out", out)
+    assert code == EXIT_RUN_STOPPED, stderr
+    written = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")
+                     if p.is_file())
+    stem = "_.._escape_x" if name.startswith("..") else "_tmp_armsync-compare-escape"
+    assert written == sorted(["in/deeper/hostile.toml", *(
+        f"in/deeper/out/{f}" for f in ["compare.json", "compare.png",
+                                       "leader-periodic-messages.png",
+                                       f"{stem}-messages.png"])])
+    assert not Path("/tmp/armsync-compare-escape-messages.png").exists()
+    assert str(out / f"{stem}-messages.png") in stdout
 
 
 def _one_error_line(stderr):

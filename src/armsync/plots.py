@@ -27,7 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from armsync.io import atomic_write
+from armsync.io import atomic_write, file_component, path_inside
 from armsync.result import Result
 
 # Log axes cannot show 0 and matplotlib drops nonpositive points, which would cut the curve
@@ -381,8 +381,11 @@ def plot_reproduction(result_by_name: Mapping[str, Result], out_dir) -> list[Pat
     written = []
     for name, result in result_by_name.items():
         title = (result.metadata or {}).get("label") or name
-        written.append(plot_paths(result, out_dir / f"{name}-paths.png", title=title))
-        written.append(plot_error_panels(result, out_dir / f"{name}-errors.png", title=title))
+        stem = file_component(name)  # a run's name is user text: never a path
+        written.append(plot_paths(result, path_inside(out_dir, f"{stem}-paths.png"),
+                                  title=title))
+        written.append(plot_error_panels(result, path_inside(out_dir, f"{stem}-errors.png"),
+                                         title=title))
     return written
 
 

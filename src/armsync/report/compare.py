@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from armsync.errors import ArmsyncError
-from armsync.io import write_json
+from armsync.io import file_component, path_inside, write_json
 from armsync.plots import plot_compare, plot_messages
 from armsync.metrics import compute_metrics
 from armsync.report.run_outputs import KIND_LABELS, format_count, format_percent, format_rate
@@ -182,18 +182,18 @@ def compare_scenarios(sources: Sequence[str], out_dir, *, settle_time: float | N
     figure = plot_compare([(label, result, cumulative_messages(scenario, result))
                            for label, scenario, result in items], out / "compare.png",
                           settle_time=t0)
+    messages = []
     for label, _, result in items:
         if result.communication is not None and len(result.communication.messages["sent"]):
-            plot_messages(result, out / f"{label}-messages.png", title=label)
+            # the label is user text (a scenario's name): one safe file-name component
+            path = path_inside(out, f"{file_component(label)}-messages.png")
+            messages.append(str(plot_messages(result, path, title=label)))
     report = dict(
         settle_time=t0,
         settle_time_source="--settle-time" if settle_time is not None else "scenarios",
         note=note,
         rows=rows,
-        files=dict(json=str(out / "compare.json"), figure=str(figure),
-                   messages=[str(out / f"{label}-messages.png") for label, _, result in items
-                             if result.communication is not None
-                             and len(result.communication.messages["sent"])]),
+        files=dict(json=str(out / "compare.json"), figure=str(figure), messages=messages),
     )
     write_json(out / "compare.json", report)
     return report

@@ -36,7 +36,7 @@ from armsync.design.workflow_types import (
     DesignReport,
     short_number,
 )
-from armsync.io import write_json, write_text_atomic
+from armsync.io import file_component, path_inside, write_json, write_text_atomic
 from armsync.result import Result
 from armsync.scenario import run_scenario
 from armsync.scenario.edit import scenario_toml, with_gains
@@ -156,7 +156,7 @@ def write_design(report: dict | DesignReport, out_dir) -> dict:
     if isinstance(synth, Scenario):
         header = (f"Written by `armsync design {report['scenario']} --synthesize "
                   f"{report['synthesis']['objective']}`.\n{synth.description}")
-        path = out / f"{synth.name}.toml"
+        path = path_inside(out, f"{file_component(synth.name)}.toml")
         write_text_atomic(path, scenario_toml(synth, header=header))
         files["scenario"] = str(path)
     saved = _jsonable(report)
