@@ -10,6 +10,7 @@ bar compile without the meter.)
 from __future__ import annotations
 
 import contextlib
+import sys
 
 import diffrax
 import jax
@@ -50,6 +51,14 @@ def _update(share) -> None:
         bar.refresh()
 
 
+def progress_stream():
+    """Where armsync's progress bars draw: stderr, past the command line's escaping of
+    control characters (:class:`armsync.cli.terminal.SafeStream` keeps the stream it wraps
+    as ``unescaped``): a bar redraws itself with carriage returns, and its text is armsync's
+    own, never the user's."""
+    return getattr(sys.stderr, "unescaped", sys.stderr)
+
+
 @contextlib.contextmanager
 def progress_bar(enabled: bool, desc: str = "armsync run"):
     """Open the bar that :class:`HorizonMeter` feeds, while the block runs."""
@@ -58,7 +67,7 @@ def progress_bar(enabled: bool, desc: str = "armsync run"):
         return
     from tqdm import tqdm
 
-    bar = tqdm(total=100, unit="%", desc=desc, bar_format="{desc}: {percentage:5.1f}%|{bar}| "
+    bar = tqdm(total=100, unit="%", desc=desc, file=progress_stream(), bar_format="{desc}: {percentage:5.1f}%|{bar}| "
                                                            "[{elapsed}<{remaining}]")
     _BAR.append(bar)
     try:

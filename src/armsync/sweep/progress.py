@@ -33,11 +33,14 @@ class SweepProgress:
                  enabled: bool = True, log=None, log_every: float = 10.0):
         from tqdm import tqdm
 
+        from armsync.engine.progress import progress_stream
+
         self.total, self.resumed = int(total), int(resumed)
         self.done, self.failed, self.running = self.resumed, int(resumed_failed), 0
         self.start = time.perf_counter()
         self.log, self.log_every, self.last_log = log, log_every, self.start
         self.bar = tqdm(total=self.total, initial=self.resumed, unit="run", disable=not enabled,
+                        file=progress_stream(),
                         desc="armsync batch",
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
                                    "[{elapsed}<{remaining}{postfix}]")
