@@ -229,8 +229,16 @@ class Result:
 
     def save_netcdf(self, path) -> Path:
         """Write the Dataset to ``path`` atomically (temporary file, then rename)."""
-        ds = self.to_xarray()
-        return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+        # Made in memory, then written as bytes: HDF5 writing straight to a file that meets a
+        # full disk ended the process with a segmentation fault (h5py 3.16, closing the
+        # file); a plain write raises OSError(ENOSPC), which the command line reports.
+        data = self.to_xarray().to_netcdf(engine="h5netcdf")
+
+        def write(tmp):
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+
+        return atomic_write(path, write)
 
     def to_dataframe(self, wide: bool = False):
         """The saved time series as a pandas DataFrame

@@ -9,6 +9,7 @@ their help and examples; this one assembles them and maps errors to exit codes.
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import signal
 import sys
@@ -18,6 +19,7 @@ from armsync.cli.common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPT
                                 EXIT_RUN_STOPPED, EXIT_TERMINATED, Terminated,
                                 stop_on_signals)
 from armsync.cli.simulate import write_run_figures
+from armsync.cli.terminal import safe_streams
 from armsync.config import ensure_configured
 from armsync.errors import ArmsyncError
 
@@ -46,6 +48,14 @@ exit codes:
 
 
 def main(argv=None) -> int:
+    """The command line: exit code of the command ``argv`` (default ``sys.argv[1:]``).
+    Everything printed goes through :func:`armsync.cli.terminal.safe_streams` (control
+    characters of user strings escaped)."""
+    with safe_streams():
+        return _main(argv)
+
+
+def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     ensure_configured()  # the persistent compilation cache (armsync.config)
@@ -71,6 +81,26 @@ def main(argv=None) -> int:
     except BrokenPipeError:
         silence_stdout()
         return EXIT_BROKEN_PIPE
+    except OSError as exc:
+        if exc.errno not in NO_SPACE:
+            raise
+        print(f"armsync: error: {no_space_message(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+# A full file system, or the user's quota spent.
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
+
+
+def no_space_message(exc: OSError) -> str:
+    """The one line for a write that found the disk full: what was being written, and that
+    nothing half-written was left (every file is written beside its place and renamed in,
+    a run's folder is swapped in whole)."""
+    where = f" writing {exc.filename!r}" if exc.filename else ""
+    cause = exc.strerror or "No space left on device"
+    return (f"no space left on the device{where} ({cause}); nothing half-written was left "
+            "and an earlier output there is unchanged; free some space or choose another "
+            "--out")
 
 
 def silence_stdout():

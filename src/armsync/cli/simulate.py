@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -105,8 +106,9 @@ armsync report out/mc --out out/mc/report.html""")
                           "core (default: one per core this process may use); 1 runs the "
                           "chunks in this process")
     bat.add_argument("--scheduler", metavar="ADDRESS",
-                     help="run on an existing Dask cluster (e.g. tcp://host:8786) instead of "
-                          "a LocalCluster")
+                     help="run on an existing Dask cluster (e.g. tls://host:8786, with the "
+                          "client certificate in the Dask configuration: docs/batch.md, "
+                          "Security) instead of a LocalCluster")
     bat.add_argument("--max-steps", type=int, metavar="N",
                      help="per-run step budget: a member that spends it ends max_steps, the "
                           "others finish (default: the scenario's solver.max_steps)")
@@ -162,7 +164,8 @@ DEFAULT_MAX_OUTPUT = 2e9
 
 def _cmd_run(args) -> int:
     from armsync.joint_limits import format_joint_limits
-    from armsync.report.run_outputs import format_passages, format_traffic, write_run_folder
+    from armsync.report.run_outputs import (estimate_folder_bytes, format_passages,
+                                            format_traffic, write_run_folder)
     from armsync.scenario import load_scenario, run_scenario
 
     out = check_out(args.out, replaces=True)
@@ -181,7 +184,10 @@ def _cmd_run(args) -> int:
     t0, t1 = scenario.t_span
     if not t0 <= settle <= t1:
         raise ArmsyncError(f"--settle-time {settle:g}: expected a time in [{t0:g}, {t1:g}]")
-    _check_output_size(scenario, args.max_output_size)
+    size = _check_output_size(scenario, args.max_output_size)
+    _check_free_space(out, estimate_folder_bytes(
+        size, csv=args.csv or scenario.csv, wide_csv=args.wide_csv, mat=args.mat,
+        figures=args.figures))
     print(f"armsync run: {scenario.name} ({scenario.n_agents} agents, {scenario.control.law} "
           f"law, {scenario.control.inverse} inverse, t in [{t0:g}, {t1:g}] s)")
     result = run_scenario(scenario, progress=_want_progress(args, scenario))
@@ -239,8 +245,26 @@ def _work_share(metrics: dict) -> str:
     return text + " (the schedule's; the traffic line counts the messages)"
 
 
-def _check_output_size(scenario, limit: float):
-    """Refuse, before simulating, a run whose result.nc is estimated above ``limit``."""
+def _check_free_space(out: Path, need: float):
+    """Refuse, before simulating, a run whose folder would not fit on the file system of
+    ``out`` (``need`` bytes: :func:`armsync.report.run_outputs.estimate_folder_bytes`). The
+    new folder is built beside the old one, so the old one's space does not count."""
+    from armsync.report.run_outputs import format_bytes
+
+    place = out
+    while not place.exists():
+        place = place.parent
+    free = shutil.disk_usage(place).free
+    if free < need:
+        raise ArmsyncError(f"--out {str(out)!r}: this run's folder needs about "
+                           f"{format_bytes(need)} and the file system of {str(place)!r} has "
+                           f"{format_bytes(free)} free; expected room for it: free some space, "
+                           "save less (--save metrics, no --csv) or choose another --out")
+
+
+def _check_output_size(scenario, limit: float) -> float:
+    """Refuse, before simulating, a run whose result.nc is estimated above ``limit``;
+    returns the estimate [bytes]."""
     from armsync.report.run_outputs import estimate_result_bytes, format_bytes
 
     arm = scenario.arms[0]
@@ -257,6 +281,7 @@ def _check_output_size(scenario, limit: float):
             + ("--save metrics (3 values per agent and instant), " if scenario.save ==
                "trajectory" else "")
             + "or a larger --max-output-size")
+    return size
 
 
 def write_run_figures(result, scenario, out, *, say: bool = True) -> list:
@@ -316,10 +341,12 @@ def _cmd_design(args) -> int:
         format_design,
         write_design,
     )
+    from armsync.io import file_component
     from armsync.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    out = check_out(args.out or f"out/design-{scenario.name}")
+    # the name is user text: one safe component (armsync.io.file_component), never a path
+    out = check_out(args.out or Path("out") / f"design-{file_component(scenario.name)}")
     report = design_scenario(
         scenario, eps=args.eps, synthesize=args.synthesize, weights=args.weights,
         uniform_k=args.uniform_k, rho=args.rho, c_max=args.c_max, k_max=args.k_max,
@@ -375,7 +402,8 @@ def _cmd_compare(args) -> int:
     report = compare_scenarios(args.scenarios, args.out, settle_time=args.settle_time,
                                inverse=args.inverse, log=lambda m: print(m, file=sys.stderr))
     print(format_table(report))
-    print(f"wrote {report['files']['json']} and {report['files']['figure']}")
+    files = report["files"]
+    print(f"wrote {', '.join([files['json'], files['figure'], *files['messages']])}")
     return EXIT_OK if all(r["status"] == "ok" for r in report["rows"]) else EXIT_RUN_STOPPED
 
 

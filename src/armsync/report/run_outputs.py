@@ -191,6 +191,27 @@ def estimate_result_bytes(*, t_span: tuple[float, float], save_dt: float, n_agen
     return 8 * instants * per_instant
 
 
+# The other files of a run folder as multiples of result.nc's estimate, measured on
+# paper-fig5 (damped, 2001 instants: result.nc 1.36 MB, result.csv 1.30, result-wide.csv
+# 2.13, result.mat 0.92 for an estimate of 1.30) and rounded up: text grows with the digits
+# of each float, so the ratios carry a margin.
+FILE_RATIOS = {"csv": 1.5, "wide_csv": 2.5, "mat": 1.0}
+# What every folder holds besides (metrics.json, manifest.json: 20 kB for the built-ins)
+# and what --figures adds
+# (PNG figures and arms.png: 1-3 MB for the built-ins) [bytes], and the margin on the sum.
+FOLDER_EXTRA_BYTES, FIGURES_BYTES, SPACE_MARGIN = 1e5, 1e7, 1.2
+
+
+def estimate_folder_bytes(result_bytes: float, *, csv: bool = False, wide_csv: bool = False,
+                          mat: bool = False, figures: bool = False) -> float:
+    """The bytes a run folder needs on disk, from result.nc's estimate
+    (:func:`estimate_result_bytes`) and the files asked for (``FILE_RATIOS``), with
+    ``SPACE_MARGIN``: compared with the free space before simulating."""
+    asked = dict(csv=csv, wide_csv=wide_csv, mat=mat)
+    total = result_bytes * (1 + sum(FILE_RATIOS[k] for k, on in asked.items() if on))
+    return SPACE_MARGIN * (total + FOLDER_EXTRA_BYTES + (FIGURES_BYTES if figures else 0))
+
+
 def format_bytes(size: float) -> str:
     """A size in bytes for a message: 6.1e9 -> '6.1 GB', 2048 -> '2 kB' (powers of 1000)."""
     for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
