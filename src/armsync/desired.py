@@ -88,6 +88,11 @@ def _check_param_names(params, field: str) -> tuple[str, ...]:
     return names
 
 
+# Characters ast.parse would skip silently, and why each is refused.
+IGNORED_BY_PARSER = {"#": "a comment: the text after it would be ignored",
+                     "\\": "a line continuation"}
+
+
 def _reject(field: str, piece: str, at: str, why: str, allowed: str):
     why = f" ({why})" if why else ""
     raise ExpressionError(f"{field}: {piece!r} at {at} is not allowed{why}; {allowed}.")
@@ -217,9 +222,13 @@ def parse_expression(text: str, *, field: str = "expression",
     if not text.strip():
         raise ExpressionError(f"{field}: the expression is empty; {translator.allowed}.")
     for i, char in enumerate(text):
+        at = _at(text.count("\n", 0, i) + 1, i - (text.rfind("\n", 0, i) + 1))
         if not (" " <= char <= "~" or char in "\t\n\r"):
-            at = _at(text.count("\n", 0, i) + 1, i - (text.rfind("\n", 0, i) + 1))
             _reject(field, char, at, "only printable ASCII characters", translator.allowed)
+        # Python's parser would drop a comment and join lines at a backslash without a word:
+        # every character of the text must count.
+        if char in IGNORED_BY_PARSER:
+            _reject(field, char, at, IGNORED_BY_PARSER[char], translator.allowed)
     try:
         tree = ast.parse(translator.body, mode="eval")
     except SyntaxError as error:

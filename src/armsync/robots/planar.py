@@ -31,6 +31,7 @@ from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from armsync._fastmath import materialize, sincos, stack_matrix
 from armsync.errors import RobotError
@@ -132,6 +133,7 @@ class PlanarArm(AbstractArm):
         gravity = real(gravity, f"{field}.gravity", error=RobotError, ge=0)
         if task not in TASK_SPACES:
             raise RobotError(f"{field}.task = {task!r}: expected one of {', '.join(TASK_SPACES)}")
+        _check_float_range(lengths, masses, inert, gravity, field)
         task_dim = 2 if task == "position" else 3
         if n < task_dim:
             raise RobotError(
@@ -384,6 +386,30 @@ def _tail(values, i):
 def _upper_ones(n: int) -> jnp.ndarray:
     """T[i, a] = 1 if a >= i."""
     return jnp.triu(jnp.ones((n, n)))
+
+
+# The largest reach [m], mass-matrix bound [kg m^2] and gravity torque bound [N m] an arm
+# may have: a billion times beyond any built arm (a Panda: 0.85 m, about 3 kg m^2), and
+# small enough that the design's products of bounds (Mbar^2, Jbar^2, Mbar Jbar ...) and the
+# squares in norms stay finite in float64 (1.8e308). Beyond them the bounds and the
+# dynamics overflow (inf, then NaN) and fail far from the input.
+ARM_SIZE_MAX = 1e100
+
+
+def _check_float_range(lengths, masses, inertias, gravity, field: str):
+    """Refuse an arm whose reach, mass matrix or gravity torque exceeds ARM_SIZE_MAX."""
+    with np.errstate(over="ignore"):
+        reach = float(np.sum(lengths))
+        mass_bound = float(np.sum(inertias + masses * np.cumsum(lengths) ** 2))
+        torque_bound = float(gravity * np.sum(masses) * reach)
+    for what, value, unit in (("reach", reach, "m"), ("mass matrix", mass_bound, "kg m^2"),
+                              ("gravity torque", torque_bound, "N m")):
+        if not value <= ARM_SIZE_MAX:
+            shown = f"{value:.3g}" if np.isfinite(value) else "more than float64 holds"
+            raise RobotError(f"{field}: link_lengths, link_masses and inertias give a "
+                             f"{what} of {shown} {unit}; expected at most "
+                             f"{ARM_SIZE_MAX:g} {unit} (a physical arm; beyond it float64 "
+                             "overflows in the dynamics and the design bounds)")
 
 
 def _positive_vector(values, field: str, n: int | None = None, *, allow_zero: bool = False):

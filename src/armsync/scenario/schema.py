@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import re
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -382,11 +383,30 @@ def _context(arms, graph: Digraph, desired, t_span, robots=None,
                                     f"{', '.join(robots)}")
             if not isinstance(table, Mapping):
                 raise ScenarioError(f"{field}.{name} = {table!r}: expected a table")
+            kind = robots[name].get("kind", "planar")
+            if table.get("kind", kind) != kind:
+                raise ScenarioError(f"{field}.{name}.kind = {table['kind']!r}: the model is "
+                                    f"robots.{name}'s table with changes on top; its kind "
+                                    f"({kind!r}) stays")
+        models = {r: model_arm(r, overrides.get(r, {}), f"{field}.{r}") for r in robots
+                  if r in robot_names}
+        return stack_arms([models[r] for r in robot_names])
+
+    def model_arm(name: str, override: Mapping, field: str):
+        """Robot ``name``'s model; a problem is named where it was written: a key of the
+        override as ``field.KEY``, one of ``[robots.NAME]`` as ``robots.NAME.KEY``."""
         try:
-            return stack_arms([robot_from_table({**robots[r], **overrides.get(r, {})},
-                                                f"{field}.{r}") for r in robot_names])
+            return robot_from_table({**robots[name], **override}, field)
         except ArmsyncError as exc:
-            raise ScenarioError(str(exc)) from exc
+            note = (f" (the controller's model: {field} sets "
+                    f"{', '.join(override) or 'nothing'} on top of robots.{name})")
+            problems = []
+            for message in exc.errors:
+                key = re.match(rf"{re.escape(field)}\.([A-Za-z_]\w*)", message)
+                if key and key.group(1) not in override:
+                    message = f"robots.{name}." + message[len(field) + 1:]
+                problems.append(message + note)
+            raise ScenarioError.listing(problems) from exc
 
     return LawContext(coupling=EdgeCoupling.from_digraph(graph), n_dof=arms[0].n_dof,
                       task_dim=arms[0].task_dim, desired=desired, t_span=tuple(t_span),

@@ -76,13 +76,21 @@ def _no_unknown(table: Mapping, path: str, allowed: set[str]):
     no_unknown(table, path, allowed, error=ScenarioError)
 
 
-def read_number(table: Mapping, key: str, path: str, *, default=None, gt=None, ge=None):
+# The largest gain (lambda, c, each k_i) a scenario may give: far above any design (the
+# stiff ones use k ~ 1e4) and small enough that products with the bounds and the Laplacian
+# (c L, k s, lambda^2 in Theorem 4.1) stay finite in float64; beyond it the design's
+# eigenvalues overflow and a run stops at t0 with an overflowed torque.
+GAIN_MAX = 1e100
+
+
+def read_number(table: Mapping, key: str, path: str, *, default=None, gt=None, ge=None,
+                le=None):
     field = f"{path}.{key}" if path else key
     if key not in table:
         if default is None:
             raise ScenarioError(f"{field}: missing; it is required")
         return float(default)
-    return real(table[key], field, error=ScenarioError, gt=gt, ge=ge)
+    return real(table[key], field, error=ScenarioError, gt=gt, ge=ge, le=le)
 
 
 def read_vector(value, field: str, n: int | None = None) -> np.ndarray:
@@ -166,8 +174,13 @@ def raw_inverse(data) -> str:
 
 def parse_agents(data, robots):
     agents = data.get("agents")
-    if not isinstance(agents, list) or not agents:
+    if agents is None:
         raise ScenarioError("agents: missing; give one [[agents]] table per arm")
+    if isinstance(agents, Mapping):
+        raise ScenarioError("agents is one table ([agents]); expected one [[agents]] table "
+                            "per arm (double brackets: an array of tables)")
+    if not isinstance(agents, list) or not agents:
+        raise ScenarioError(f"agents = {agents!r}: expected one [[agents]] table per arm")
     names, arms, q0, dq0 = [], [], [], []
     for i, spec in enumerate(agents):
         path = f"agents[{i + 1}]"
@@ -288,8 +301,8 @@ def control_fields(data, graph: Digraph) -> dict:
     own_keys = LAW_KINDS[law].TABLE_KEYS
     c = read_table(data, "control", "control", CONTROL_KEYS | own_keys)
     n = graph.n_agents
-    lam = read_number(c, "lambda", "control", gt=0)
-    coupling = read_number(c, "c", "control", ge=0)
+    lam = read_number(c, "lambda", "control", gt=0, le=GAIN_MAX)
+    coupling = read_number(c, "c", "control", ge=0, le=GAIN_MAX)
     if ("pinned" in c) == ("pin_count" in c):
         raise ScenarioError(
             "control: give exactly one of pinned (a list of agents) or pin_count "
@@ -324,11 +337,14 @@ def control_fields(data, graph: Digraph) -> dict:
     if isinstance(kval, list):
         k = read_vector(kval, "control.k", n)
     else:
-        k = np.full(n, read_number(c, "k", "control", gt=0))  # every pinned agent's gain
+        k = np.full(n, read_number(c, "k", "control", gt=0, le=GAIN_MAX))  # each pinned
     # Agents that apply their gain: the pinned ones, or all of them for a law whose every
     # agent tracks a reference of its own (the observer law).
     feedback = np.ones(n, dtype=bool) if LAW_KINDS[law].FEEDBACK_EVERY_AGENT else mask
     for i in range(n):
+        if k[i] > GAIN_MAX:
+            raise ScenarioError(f"control.k[{i + 1}] = {k[i]:g}: expected a number <= "
+                                f"{GAIN_MAX:g}")
         if k[i] < 0 or (feedback[i] and k[i] <= 0):
             need = ("> 0 (agent is pinned)" if mask[i] else "> 0 (every agent tracks its "
                     "own estimate)") if feedback[i] else ">= 0"

@@ -128,7 +128,11 @@ def parse_vary(text: str) -> Vary:
             return Vary(field, distribution=name, arguments=tuple(args))
         raise ScenarioError(f"--vary {text!r}: unknown {name!r}; expected a list, one of "
                             f"{', '.join(RANGES)} or a distribution {', '.join(DISTRIBUTIONS)}")
-    values = _numbers(spec_l.strip("[]"), text)
+    opens, closes = spec_l.startswith("["), spec_l.endswith("]")
+    if opens != closes or "[" in spec_l[1:-1] or "]" in spec_l[1:-1]:
+        raise ScenarioError(f"--vary {text!r}: the brackets of {spec_l!r} are unbalanced or "
+                            "nested; expected one list such as 1,2,3 or [1, 2, 3]")
+    values = _numbers(spec_l[1:-1] if opens else spec_l, text)
     if not values:
         raise ScenarioError(f"--vary {text!r}: the list is empty")
     if field in WHOLE_STATE_FIELDS:
