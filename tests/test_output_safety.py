@@ -277,3 +277,20 @@ def test_a_full_disk_ends_in_one_line_with_the_old_folder_whole(full_disk, monke
                                                    f"device writing '{out}/"), err
     assert listing(out) == before
     assert sorted(os.listdir(full_disk)) == ["run"]
+
+
+def test_a_numpy_warning_is_one_line_naming_where(monkeypatch, capsys):
+    import numpy as np
+
+    import armsync.cli.inspect
+
+    def overflowing(args):
+        print(np.float64(1e308) * 10)
+        return 0
+
+    monkeypatch.setattr(armsync.cli.inspect, "_cmd_list", overflowing)
+    code, _, err = run_cli(["list"], capsys)
+    assert code == 0
+    assert err.splitlines() == ["armsync: warning: overflow encountered in scalar multiply "
+                                "(RuntimeWarning in test_output_safety.py:"
+                                f"{overflowing.__code__.co_firstlineno + 1})"]

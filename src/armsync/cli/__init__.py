@@ -13,6 +13,8 @@ import errno
 import os
 import signal
 import sys
+import warnings
+from pathlib import Path
 
 from armsync.cli import inspect, simulate
 from armsync.cli.common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_OK,
@@ -51,8 +53,21 @@ def main(argv=None) -> int:
     """The command line: exit code of the command ``argv`` (default ``sys.argv[1:]``).
     Everything printed goes through :func:`armsync.cli.terminal.safe_streams` (control
     characters of user strings escaped)."""
-    with safe_streams():
+    with safe_streams(), warnings.catch_warnings():
+        warnings.showwarning = one_line_warning
         return _main(argv)
+
+
+def one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning as one line naming where it arose, not Python's two (the second quotes a
+    line of source code): ``armsync: warning: overflow encountered in multiply (RuntimeWarning
+    in armsync/design/eigen.py:134)``. Most come from numpy meeting an input near the limits
+    of float64; the input checks refuse those they know of."""
+    parts = Path(filename).parts
+    where = "/".join(parts[parts.index("armsync"):]) if "armsync" in parts else Path(
+        filename).name
+    print(f"armsync: warning: {message} ({category.__name__} in {where}:{lineno})",
+          file=sys.stderr if file is None else file)
 
 
 def _main(argv) -> int:
