@@ -23,6 +23,8 @@ import pytest
 import armsync.scenario
 import armsync.scenario.run
 from armsync.cli import EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, main
+from armsync.io import staged_folder
+from armsync.robots.urdf import shipped_urdf
 from armsync.scenario import load_scenario
 from armsync.scenario.edit import export_toml
 
@@ -118,6 +120,52 @@ CATALOGUE = [
     ("init a/b", "init: name = 'a/b': expected a name, not a path"),
     ("init x --from nonexistent", "scenario 'nonexistent' is neither a file nor"),
     ("init x --out afile", "init: 'afile' exists; choose another --out or add --force"),
+    # --- issue 30: folders armsync did not write are never replaced or mixed into --------
+    ("run paper-fig4 --out thesis", "--out 'thesis' is not a run folder that armsync may "
+                                    "replace (no manifest.json; metrics.json: not written by "
+                                    "armsync; thesis.tex: not written by armsync)"),
+    ("run paper-fig4 --out webapp", "(its manifest.json is not armsync's (no \"schema\": "
+                                    "\"armsync/run-folder\"); index.html: not written"),
+    ("batch paper-fig4 --vary control.k=1,2 --out arun",
+     "--out 'arun' is not a sweep's folder (it is the folder of a run (`armsync run`), not "
+     "of a sweep)"),
+    ("batch paper-fig4 --vary control.k=1,2 --out notarun",
+     "--out 'notarun' is not a sweep's folder (no sweep.json; it holds notes.txt)"),
+    # --- issue 30: inputs that ran silently wrong ----------------------------------------
+    ("show comment.toml", "desired.x[1]: '#' at column 16 is not allowed (a comment: the "
+                          "text after it would be ignored)"),
+    ("batch paper-fig4 --vary 'control.lambda=[1, 2' --out sweep",
+     "--vary 'control.lambda=[1, 2': the brackets of '[1, 2' are unbalanced or nested"),
+    # --- issue 30: unclear errors ----------------------------------------------------------
+    ("show agents-table.toml", "agents is one table ([agents]); expected one [[agents]] "
+                               "table per arm"),
+    ("show model-lengths.toml", "robots.arm_a.link_masses has 2 entries; expected 3 (one "
+                                "per link) (the controller's model: control.model.arm_a sets "
+                                "link_lengths on top of robots.arm_a)"),
+    ("show model-kind.toml", "control.model.arm_a.kind = 'urdf': the model is "
+                             "robots.arm_a's table with changes on top; its kind ('planar')"),
+    ("show huge-c.toml", "control.c = 1e+308: expected a number <= 1e+100"),
+    ("design huge-arm.toml", "robots.arm_a: link_lengths, link_masses and inertias give a "
+                             "reach of 1e+200 m; expected at most 1e+100 m"),
+    ("design huge-mass.toml", "give a mass matrix of more than float64 holds kg m^2"),
+    # --- issue 30: URDF files (tests/test_urdf_errors.py has the rest) --------------------
+    ("show urdf-fifo.toml", "urdf-fifo.urdf' is a FIFO (named pipe): expected a URDF file "
+                            "(a regular file)"),
+    ("run urdf-fifo.toml --out o", "urdf-fifo.urdf' is a FIFO (named pipe)"),
+    ("show urdf-folder.toml", "folder' is a folder: expected a URDF file (a regular file)"),
+    ("show urdf-device.toml", "robots.arm_a.path = '/dev/null' is a character device: "
+                              "expected a URDF file (a regular file)"),
+    ("show urdf-passwd.toml", "passwd.txt' is not well-formed XML (line 1, column 1: Start "
+                              "tag expected, '<' not found): expected a URDF file"),
+    ("show urdf-link.toml", "urdf-link.urdf' is not well-formed XML (line 1, column 1"),
+    ("show urdf-f01.toml", "urdf-f01.urdf' is not well-formed XML (line 1, column 23: "
+                           "Premature end of data in tag link line 1): expected a URDF file"),
+    ("run urdf-f01.toml --out o", "urdf-f01.urdf' is not well-formed XML (line 1, column 23"),
+    ("show urdf-nan.toml", "robots.arm_a (urdf-nan.urdf): joint 'joint2' <origin xyz>[1] = "
+                           "nan: expected a finite number"),
+    ("run urdf-nan.toml --out o", "joint 'joint2' <origin xyz>[1] = nan"),
+    ("show urdf-inf-mass.toml", "robots.arm_a (urdf-inf-mass.urdf): link 'link2' "
+                                "<inertial><mass value> = inf: expected a finite number"),
 ]
 
 def can_create_in(folder: Path) -> bool:
@@ -159,7 +207,70 @@ def workspace(tmp_path_factory) -> Path:
     (root / "folder").mkdir()
     (root / "notarun").mkdir()
     (root / "notarun" / "notes.txt").write_text("mine\n")
+    # issue 30: someone else's folders, an armsync run folder, and bad scenario files
+    (root / "thesis").mkdir()
+    (root / "thesis" / "metrics.json").write_text('{"accuracy": 0.93}\n')
+    (root / "thesis" / "thesis.tex").write_text("draft\n")
+    (root / "webapp").mkdir()
+    (root / "webapp" / "manifest.json").write_text('{"name": "app", "start_url": "/"}\n')
+    (root / "webapp" / "index.html").write_text("<p>app</p>\n")
+    with staged_folder(root / "arun") as staging:
+        (staging / "result.nc").write_text("a run\n")
+    (root / "comment.toml").write_text(edited(fig4, '"2*sin(3*t + 1)"',
+                                              '"2*sin(3*t + 1) # comment"'))
+    one_agent = '[agents]\nrobot = "arm_a"\nq0 = [-0.0905, 1.2416]\n\n[graph]'
+    (root / "agents-table.toml").write_text(
+        re.sub(r"\[\[agents\]\].*\[graph\]", lambda m: one_agent, fig4, flags=re.S))
+    net = export_toml(load_scenario("net-event"))
+    for name, table in (("model-lengths", "link_lengths = [1.5, 1.2, 1.0]"),
+                        ("model-kind", 'kind = "urdf"')):
+        (root / f"{name}.toml").write_text(
+            edited(net, "[control.leader]", f"[control.model.arm_a]\n{table}\n\n"
+                                            "[control.leader]"))
+    (root / "huge-c.toml").write_text(edited(fig4, "\nc = 8\n", "\nc = 1e308\n"))
+    (root / "huge-arm.toml").write_text(edited(fig4, "link_lengths = [1.5, 1.2]",
+                                               "link_lengths = [1e200, 1.2]"))
+    (root / "huge-mass.toml").write_text(edited(fig4, "link_masses = [2.2, 1.8]",
+                                                "link_masses = [1e308, 1.8]"))
+    urdf_files(root, fig4)
     return root
+
+
+def edited(text: str, old: str, new: str) -> str:
+    """``text`` with its one ``old`` replaced by ``new`` (the test fails where ``old`` is
+    not there once: the file would not be the bad one it is meant to be)."""
+    assert text.count(old) == 1, old
+    return text.replace(old, new)
+
+
+def urdf_scenario(fig4: str, urdf: str) -> str:
+    """paper-fig4 with arm_a read from the 2-link URDF ``urdf`` (arm_b: paper-2link-b)."""
+    tail = 'task = "planar"\ngravity = [0.0, -9.81, 0.0]\n'
+    tables = {"arm_a": f'kind = "urdf"\npath = "{urdf}"\n{tail}',
+              "arm_b": f'kind = "urdf"\nmodel = "paper-2link-b"\n{tail}'}
+    text, count = re.subn(r"\[robots\.(arm_[ab])\]\n(?:[a-z_]+ = .*\n)+",
+                          lambda m: f"[robots.{m.group(1)}]\n{tables[m.group(1)]}", fig4)
+    assert count == 2
+    return text
+
+
+def urdf_files(root: Path, fig4: str):
+    """URDF files that are not URDF (a FIFO, a folder, a device, a text file, a link to
+    it), not well-formed XML, or with a NaN origin and an infinite mass; one scenario each."""
+    paper = shipped_urdf("paper-2link").read_text()
+    os.mkfifo(root / "urdf-fifo.urdf")
+    (root / "passwd.txt").write_text("root:x:0:0:root:/root:/bin/bash\n")
+    (root / "urdf-link.urdf").symlink_to("passwd.txt")
+    (root / "urdf-f01.urdf").write_text("<robot><link name='a'>")
+    (root / "urdf-nan.urdf").write_text(edited(paper, '<origin xyz="1.5 0 0"',
+                                               '<origin xyz="nan 0 0"'))
+    (root / "urdf-inf-mass.urdf").write_text(edited(paper, '<mass value="1.8"/>',
+                                                    '<mass value="inf"/>'))
+    for name, urdf in [("fifo", "urdf-fifo.urdf"), ("folder", "folder"),
+                       ("device", "/dev/null"), ("passwd", "passwd.txt"),
+                       ("link", "urdf-link.urdf"), ("f01", "urdf-f01.urdf"),
+                       ("nan", "urdf-nan.urdf"), ("inf-mass", "urdf-inf-mass.urdf")]:
+        (root / f"urdf-{name}.toml").write_text(urdf_scenario(fig4, urdf))
 
 
 @pytest.fixture
@@ -190,7 +301,7 @@ def test_bad_input_exits_2_with_a_message(command, expected, workspace, no_simul
     code, err = run_cli(shlex.split(command), capsys)
     assert code == EXIT_BAD_INPUT, err
     assert expected in err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "root:x:" not in err  # no file quoted
     # nothing was written, not even a folder
     assert sorted(p.name for p in workspace.iterdir()) == before
 
