@@ -149,6 +149,8 @@ CATALOGUE = [
                              "reach of 1e+200 m; expected at most 1e+100 m"),
     ("design huge-mass.toml", "give a mass matrix of more than float64 holds kg m^2"),
     # --- issue 30: URDF files (tests/test_urdf_errors.py has the rest) --------------------
+    ("show scenario-fifo.toml", "scenario file 'scenario-fifo.toml' is not a regular file: "
+                                "expected a TOML file"),
     ("show urdf-fifo.toml", "urdf-fifo.urdf' is a FIFO (named pipe): expected a URDF file "
                             "(a regular file)"),
     ("run urdf-fifo.toml --out o", "urdf-fifo.urdf' is a FIFO (named pipe)"),
@@ -259,6 +261,7 @@ def urdf_files(root: Path, fig4: str):
     it), not well-formed XML, or with a NaN origin and an infinite mass; one scenario each."""
     paper = shipped_urdf("paper-2link").read_text()
     os.mkfifo(root / "urdf-fifo.urdf")
+    os.mkfifo(root / "scenario-fifo.toml")
     (root / "passwd.txt").write_text("root:x:0:0:root:/root:/bin/bash\n")
     (root / "urdf-link.urdf").symlink_to("passwd.txt")
     (root / "urdf-f01.urdf").write_text("<robot><link name='a'>")

@@ -223,8 +223,11 @@ def scenario_text(source: str | Path) -> tuple[str, str]:
         if path.is_dir():
             raise ScenarioError(f"scenario {str(path)!r} is a folder: expected a TOML file "
                                 "or a built-in name (`armsync list`)")
-        if not path.is_file():
+        if not path.exists():
             raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+        if not path.is_file():  # a FIFO (reading it would wait for a writer), a device
+            raise ScenarioError(f"scenario file {str(path)!r} is not a regular file: "
+                                "expected a TOML file")
         try:
             return path.read_bytes().decode("utf-8"), str(path)
         except UnicodeDecodeError as exc:
