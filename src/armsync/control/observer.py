@@ -28,7 +28,9 @@ k entries of w.
 
 Every agent must be reachable from an agent with a leader channel (else it cannot learn
 x_d, and the scenario is refused naming it). The estimate error then decays at the rate
-mu min Re eig(L + diag(b)) (:mod:`armsync.design.observer`).
+mu min Re eig(L + diag(b)) (:mod:`armsync.design.observer`). mu is bounded by
+:func:`check_observer_gain`: the fastest mode's time constant 1 / (mu max|eig(H)|) must be
+resolved on the horizon and fit in it at most ``MAX_INSTANTS`` times.
 """
 
 from __future__ import annotations
@@ -44,13 +46,13 @@ import numpy as np
 from armsync.communication import predictors
 from armsync.communication.bank import Bank, pack, size_of, unpack
 from armsync.communication.bank_log import banks_log
-from armsync.communication.links import RULES, Link
+from armsync.communication.links import RULES, TIME_TOL, Link
 from armsync.communication.log import DEFAULT_RATE, network_channels
 from armsync.control.base import register_law
 from armsync.control.pinning import PinningControl
 from armsync.errors import ScenarioError
 from armsync.graph import Digraph
-from armsync.validate import no_unknown, real, vector
+from armsync.validate import MAX_INSTANTS, no_unknown, real, time_resolution, vector
 
 OBSERVER_KEYS = frozenset({"mu", "leader_weight", "initial"})
 INITIAL_ESTIMATES = ("position", "zero", "leader")
@@ -59,6 +61,34 @@ INITIAL_ESTIMATES = ("position", "zero", "leader")
 OBSERVER_RULES = tuple(r for r in RULES if r not in ("schedule", "self"))
 NEIGHBOUR_PREDICTORS = ("model", "hold")
 BANKS = ("leader", "neighbours")
+
+
+def check_observer_gain(mu: float, H: np.ndarray, t_span, field: str) -> None:
+    """Refuse an observer gain whose fastest mode the solver cannot follow on the horizon.
+
+    The estimate error obeys w~' = (I kron S - mu H kron I) w~ (docs/observer.md), so its
+    fastest mode has the time constant tau = 1 / (mu max|eig(H)|), H = L + diag(b). Like
+    any time value (:func:`armsync.validate.time_value`) tau must be at least the horizon's
+    time resolution, and the horizon may hold at most ``MAX_INSTANTS`` of it: an explicit
+    solver's stable step is a few tau (Dopri5's stability interval is 3.3 tau), so more
+    cannot be integrated within the default step budget (2e6 steps). Without this, a large
+    mu stalls the solve at t0 (the step collapses below solver.dt_min) or spends the budget
+    in the first hundredths of a second, under a status that blames the arms.
+    """
+    rho = float(np.max(np.abs(np.linalg.eigvals(H)))) if H.size else 0.0
+    if rho == 0:
+        return
+    t0, t1 = (float(t) for t in t_span)
+    least = time_resolution(t_span, TIME_TOL)
+    bound = min(1.0 / (rho * least), MAX_INSTANTS / ((t1 - t0) * rho))
+    if mu > bound:
+        tau = (1.0 / mu) / rho  # mu * rho may overflow
+        raise ScenarioError(
+            f"{field} = {mu!r}: the observer's fastest mode has the time constant "
+            f"1 / (mu max|eig(H)|) = {tau:.3g} s (H = L + diag(b), max|eig(H)| = {rho:g}); "
+            f"on the horizon [{t0:g}, {t1:g}] s it must be at least the time resolution "
+            f"{least:.3g} s and fit at most {MAX_INSTANTS:,} times (a solver step per few "
+            f"time constants); expected mu <= {bound:.3g} 1/s")
 
 
 @register_law
@@ -150,6 +180,7 @@ class ObserverControl(PinningControl):
                 raise ScenarioError(f"{where}.leader_weight[{i + 1}] = {weight[i]:g}: "
                                     "expected > 0 (agent has a leader channel)")
         b = np.where(np.asarray(spec.pinned), weight, 0.0)
+        check_observer_gain(mu, graph.laplacian() + np.diag(b), context.t_span, f"{where}.mu")
         initial = table.get("initial", "position")
         if initial not in INITIAL_ESTIMATES:
             raise ScenarioError(f"{where}.initial = {initial!r}: expected one of "
