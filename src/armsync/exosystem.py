@@ -9,7 +9,9 @@ eigenvalue has Re <= 0 and those on the imaginary axis are semisimple, so w stay
 phi_kj), the paper's x_d = (2 sin(3t + 1), cos(2t + 6)) among them, as one exosystem with
 w = (1, sin omega_1 t, cos omega_1 t, ...): d/dt (sin, cos) = omega (cos, -sin).
 :func:`fit_sinusoids` finds the a_kj, phi_kj of expressions in t by least squares at given
-frequencies and refuses them when the fit is not exact.
+frequencies, at random instants over a window of at least FIT_MIN_SPAN s and FIT_PERIODS
+periods of the slowest, and refuses them when the fit is not exact at other random instants
+of that window, or when float64 times there cannot resolve a frequency's phase.
 """
 
 from __future__ import annotations
@@ -24,8 +26,27 @@ import numpy as np
 from armsync.errors import ExpressionError
 
 # A fit of x_d by sinusoids is exact when its worst residual is below this, relative to the
-# largest sample (float64 least squares on a well-conditioned basis reaches ~1e-14).
+# largest sample (float64 least squares on a well-conditioned basis reaches ~1e-14), or
+# below the round-off of float64 time when that is larger (ROUNDOFF_MARGIN, below).
 FIT_RTOL = 1e-9
+# The fit window [t0, t0 + span]: FIT_PERIODS periods of the slowest frequency and at least
+# FIT_MIN_SPAN seconds, so that content slower than the frequencies given (sin(t) for
+# omega = 1e6) is seen: 100 s is ten times the built-in scenarios' 10 s horizon, and over it
+# a sinusoid down to omega ~1e-9 rad/s moves x_d by more than FIT_RTOL of its size.
+FIT_PERIODS = 4
+FIT_MIN_SPAN = 100.0
+# The fit and its check use instants drawn uniformly on the window (seeded, so a command
+# gives the same table every time): random instants alias no frequency, as a grid of
+# spacing h aliases 2 pi / h, so even omega far above the sampling rate is seen as it is.
+FIT_SEED, CHECK_SEED = 0, 1
+# sin(omega t) of a float64 t carries a phase round-off of about omega |t| eps (t itself is
+# rounded to eps |t| / 2 and so is the product). Above PHASE_TOL the sinusoid is not known
+# to 1e-6 of its amplitude at every instant of the window (1 um on a 1 m trajectory, below
+# any tracking error this project reports): such a frequency is refused. Below it, the
+# exactness check allows ROUNDOFF_MARGIN x that round-off per frequency (t's rounding, the
+# product's, and the expression's own sum of phase and omega t, each up to eps/2 of it).
+PHASE_TOL = 1e-6
+ROUNDOFF_MARGIN = 4.0
 # Eigenvalues with |Re| below this count as on the imaginary axis; an eigenvector basis
 # with a condition number above MAX_CONDITION marks a Jordan block (not semisimple).
 AXIS_TOL = 1e-9
@@ -142,29 +163,68 @@ def sinusoids(omegas, amplitudes, phases, offsets, t0: float = 0.0) -> Exosystem
 def fit_sinusoids(trajectory, omegas, *, t0: float = 0.0, span: float | None = None,
                   samples: int = 4001):
     """(offsets, amplitudes, phases) of ``trajectory`` (anything with ``position``) as a sum
-    of sinusoids at ``omegas``, by least squares on ``samples`` instants over ``span``
-    seconds (default: four periods of the slowest frequency). Raises ExpressionError when
-    the worst residual exceeds :data:`FIT_RTOL` of the largest value: the expressions are
-    not such a sum."""
+    of sinusoids at ``omegas``: x_k(t) = o_k + sum_j a_kj sin(omega_j t + phi_kj).
+
+    The window is [t0, t0 + span], span (default) FIT_PERIODS periods of the slowest
+    frequency and at least FIT_MIN_SPAN s. The coefficients are the least-squares fit at
+    ``samples`` instants drawn uniformly on it (seed FIT_SEED), and the fitted sum is
+    checked against x_d at ``samples`` other such instants (seed CHECK_SEED). Raises
+    ExpressionError for a frequency that is not finite and > 0, or whose phase float64
+    times on the window resolve only to more than PHASE_TOL (omega max(|t|) eps), or when
+    the worst misfit at the check instants exceeds FIT_RTOL of the largest value (or
+    ROUNDOFF_MARGIN x the phase round-off, if larger): the expressions are not such a sum,
+    and the message gives that misfit, its instant and coordinate.
+    """
     omegas = np.asarray(omegas, dtype=float).reshape(-1)
-    if omegas.size == 0 or np.any(omegas <= 0):
-        raise ExpressionError(f"omegas = {omegas.tolist()}: expected frequencies > 0 [rad/s]")
-    span = float(span or 4 * 2 * math.pi / omegas.min())
-    ts = np.linspace(t0, t0 + span, samples)
-    values = np.asarray(jax.vmap(trajectory.position)(jnp.asarray(ts)))  # (T, m)
-    basis = [np.ones_like(ts)]
-    for omega in omegas:
-        basis += [np.sin(omega * ts), np.cos(omega * ts)]
-    A = np.stack(basis, axis=1)
+    if omegas.size == 0 or not np.all(np.isfinite(omegas) & (omegas > 0)):
+        raise ExpressionError(f"omegas = {omegas.tolist()}: expected finite frequencies > 0 "
+                              "[rad/s]")
+    if not math.isfinite(t0):
+        raise ExpressionError(f"t0 = {t0!r}: expected a finite time [s]")
+    span = float(span or max(FIT_MIN_SPAN, FIT_PERIODS * 2 * math.pi / omegas.min()))
+    end = f"{t0 + span:g}"
+    window = f"[{t0:g}, {end if end != f'{t0:g}' else f'{t0:g} + {span:g}'}] s"
+    top = max(abs(t0), abs(t0 + span))
+    eps = np.finfo(float).eps
+    fastest = float(omegas.max())
+    phase = fastest * top * eps
+    if not phase <= PHASE_TOL:
+        raise ExpressionError(
+            f"omega = {fastest:g} rad/s: float64 times on the fit window {window} resolve "
+            f"its phase only to {phase:.3g} rad (omega |t| eps); expected at most "
+            f"{PHASE_TOL:g} rad, i.e. omega <= {PHASE_TOL / (top * eps):.3g} rad/s on this "
+            "window (a faster sinusoid is not known to its amplitude's 1e-6 at every "
+            "instant)")
+
+    def at(seed):
+        ts = t0 + span * np.random.default_rng(seed).random(samples)
+        values = np.asarray(jax.vmap(trajectory.position)(jnp.asarray(ts)))  # (T, m)
+        bad = ~np.all(np.isfinite(values), axis=1)
+        if bad.any():
+            raise ExpressionError(f"x_d is not finite at t = {ts[bad][0]:g} s (on the fit "
+                                  f"window {window}): not a sum of sinusoids")
+        basis = [np.ones_like(ts)]
+        for omega in omegas:
+            basis += [np.sin(omega * ts), np.cos(omega * ts)]
+        return ts, np.stack(basis, axis=1), values
+
+    _, A, values = at(FIT_SEED)
     coef, *_ = np.linalg.lstsq(A, values, rcond=None)
-    residual = np.max(np.abs(A @ coef - values))
-    scale = max(np.max(np.abs(values)), 1.0)
-    if residual > FIT_RTOL * scale:
-        raise ExpressionError(f"x_d is not a sum of sinusoids at omegas = {omegas.tolist()} "
-                              f"rad/s: the best fit is off by {residual:.3g} (allowed "
-                              f"{FIT_RTOL * scale:.3g}); give the frequencies it contains")
-    # Round-off of the fit (~1e-16 of the scale) written as exact zeros, for a readable table.
-    coef = np.where(np.abs(coef) < 1e3 * np.finfo(float).eps * scale, 0.0, coef)
+    ts, A_check, check = at(CHECK_SEED)
+    misfit = np.abs(A_check @ coef - check)  # (T, m)
+    scale = max(np.max(np.abs(values)), np.max(np.abs(check)), 1.0)
+    allowed = scale * max(FIT_RTOL, ROUNDOFF_MARGIN * omegas.size * phase)
+    worst = np.unravel_index(np.argmax(misfit), misfit.shape)
+    if misfit[worst] > allowed:
+        raise ExpressionError(
+            f"x_d is not a sum of sinusoids at omegas = {omegas.tolist()} rad/s: the best "
+            f"fit is off by {misfit[worst]:.3g} at t = {ts[worst[0]]:.6g} s (x_d[{worst[1] + 1}]"
+            f"; allowed {allowed:.3g}, checked at {samples} random instants on {window}); "
+            "give the frequencies it contains")
+    # Round-off of the fit (~1e-16 of the scale, or the phase round-off's share) written as
+    # exact zeros, for a readable table.
+    zero = scale * max(1e3 * eps, ROUNDOFF_MARGIN * omegas.size * phase)
+    coef = np.where(np.abs(coef) < zero, 0.0, coef)
     offsets = coef[0]
     s, c = coef[1::2].T, coef[2::2].T  # (m, F): a cos p, a sin p
     return offsets, np.hypot(s, c), np.arctan2(c, s)
