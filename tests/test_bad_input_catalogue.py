@@ -136,7 +136,30 @@ CATALOGUE = [
                           "text after it would be ignored)"),
     ("batch paper-fig4 --vary 'control.lambda=[1, 2' --out sweep",
      "--vary 'control.lambda=[1, 2': the brackets of '[1, 2' are unbalanced or nested"),
+    ("run tiny-period.toml --out o", "control.leader.period = 1e-300 s: shorter than "
+                                     "1.86e-09 s"),
+    ("run many-sends.toml --out o", "control.leader.period = 1e-08 s: 1,000,000,000 sends on "
+                                    "the horizon [0, 10] s; expected at most 10,000,000"),
+    ("run tiny-sampling.toml --out o", "control.sampling.period = 1e-12 s: shorter than"),
+    ("run many-samples.toml --out o", "control.sampling.period = 1e-08 s: 1,000,000,000 "
+                                      "control samples"),
+    ("run tiny-min-interval.toml --out o", "control.leader.min_interval = 1e-12 s: shorter "
+                                           "than 1.86e-09 s"),
+    ("run tiny-delay.toml --out o", "control.leader.delay = 1e-12 s: shorter than 1.86e-09 s"),
+    ("exosystem --omega 1e6 'sin(t)' 'cos(t)'", "is not a sum of sinusoids at omegas = "
+                                                "[1000000.0] rad/s: the best fit is off by 1."),
+    ("exosystem --omega 1e300 'sin(t)' 'cos(t)'", "omega = 1e+300 rad/s: float64 times on the "
+                                                  "fit window [0, 100] s resolve its phase "
+                                                  "only to"),
     # --- issue 30: unclear errors ----------------------------------------------------------
+    ("run big-mu.toml --out o", "control.observer.mu = 1e+308: the observer's fastest mode "
+                                "has the time constant"),
+    ("run delay-max-alone.toml --out o", "control.leader.delay_max = 0.02 s: longer than the "
+                                         "least time between messages"),
+    ("run neighbour-drop.toml --out o", "control.neighbours.drop[1] = [1, 2]: expected 3 "
+                                        "integers [sender, receiver, message number]"),
+    ("run leader-drop.toml --out o", "control.leader.drop[1] = [1, 2, 3]: expected 2 integers "
+                                     "[agent, message number]"),
     ("show agents-table.toml", "agents is one table ([agents]); expected one [[agents]] "
                                "table per arm"),
     ("show model-lengths.toml", "robots.arm_a.link_masses has 2 entries; expected 3 (one "
@@ -234,15 +257,30 @@ def workspace(tmp_path_factory) -> Path:
                                                "link_lengths = [1e200, 1.2]"))
     (root / "huge-mass.toml").write_text(edited(fig4, "link_masses = [2.2, 1.8]",
                                                 "link_masses = [1e308, 1.8]"))
+    periodic = export_toml(load_scenario("net-periodic"))
+    lossy = export_toml(load_scenario("net-lossy"))
+    for name, text, old, new in [
+            ("tiny-period", periodic, "period = 0.02", "period = 1e-300"),
+            ("many-sends", periodic, "period = 0.02", "period = 1e-8"),
+            ("tiny-sampling", lossy, "period = 0.001", "period = 1e-12"),
+            ("many-samples", lossy, "period = 0.001", "period = 1e-8"),
+            ("tiny-min-interval", lossy, "min_interval = 0.01", "min_interval = 1e-12"),
+            ("tiny-delay", lossy, "delay = 0.01", "delay = 1e-12"),
+            ("delay-max-alone", lossy, "delay = 0.01", "delay_max = 0.02"),
+            ("neighbour-drop", lossy, "seed = 2", "seed = 2\ndrop = [[1, 2]]"),
+            ("leader-drop", lossy, "seed = 1", "seed = 1\ndrop = [[1, 2, 3]]"),
+            ("big-mu", export_toml(load_scenario("obs-event")), "mu = 8.0", "mu = 1e308")]:
+        (root / f"{name}.toml").write_text(edited(text, old, new, first=True))
     urdf_files(root, fig4)
     return root
 
 
-def edited(text: str, old: str, new: str) -> str:
-    """``text`` with its one ``old`` replaced by ``new`` (the test fails where ``old`` is
-    not there once: the file would not be the bad one it is meant to be)."""
-    assert text.count(old) == 1, old
-    return text.replace(old, new)
+def edited(text: str, old: str, new: str, *, first: bool = False) -> str:
+    """``text`` with its one ``old`` (or, ``first``, the first: the leader's table comes
+    before the neighbours') replaced by ``new``; the test fails where ``old`` is not there
+    (once): the file would not be the bad one it is meant to be."""
+    assert text.count(old) == 1 or (first and old in text), old
+    return text.replace(old, new, 1)
 
 
 def urdf_scenario(fig4: str, urdf: str) -> str:

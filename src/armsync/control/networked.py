@@ -128,12 +128,14 @@ class NetworkedControl(PinningControl):
                       C=None if exo is None else exo.C)
         neighbours = Bank(link=hear, source=jnp.asarray(coupling.senders, jnp.int32),
                           n_senders=n, dim=d, payload_size=d)
-        sampler = (Sampler.from_table(options["sampling"], f"{field}.sampling")
+        sampler = (Sampler.from_table(options["sampling"], f"{field}.sampling",
+                                      t_span=context.t_span)
                    if "sampling" in options else None)
         limit = (jnp.asarray(real(options["torque_limit"], f"{field}.torque_limit",
                                   error=ScenarioError, gt=0))
                  if "torque_limit" in options else None)
-        impulses = (Impulses.from_table(options["impulses"], f"{field}.impulses")
+        impulses = (Impulses.from_table(options["impulses"], f"{field}.impulses",
+                                        t_span=context.t_span)
                     if "impulses" in options else None)
         continuous = options.get("continuous_torque", True)
         if not isinstance(continuous, bool):
