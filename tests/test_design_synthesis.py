@@ -37,6 +37,10 @@ AGREE_RTOL = 1e-4
 FEAS_RTOL = 1e-9
 # Per-agent gains relax uniform ones; both optima come from solvers accurate to ~1e-8.
 RELAX_RTOL = 1e-6
+# Where the target is lambda_min at the paper's c itself, the least c is that c up to the
+# eigenvalue's round-off, eps ||c L^S + K|| / (d lambda_min / dc) ~ 1e-14 relative (seen:
+# 8.000000000000048 with numpy 2.4.6 / scipy 1.17.1's LAPACK).
+ROUND_OFF_RTOL = 1e-12
 
 
 def _graph(n, seed):
@@ -195,9 +199,9 @@ def test_paper_gains_from_synthesis():
         d = synthesize_gains(g, P, target, c_fixed=PAPER_C, uniform_k=True, method=method)
         assert d.ok
         assert d.k[0] == pytest.approx(PAPER_K, rel=1e-6)
-    # And with k = 335 fixed, the least c is just below 8.
+    # And with k = 335 fixed, the least c is 8 (just below, or above by round-off).
     d = synthesize_gains(g, P, target, k_fixed=PAPER_K, method="bisection")
-    assert d.ok and 7.99 < d.c <= PAPER_C
+    assert d.ok and 7.99 < d.c <= PAPER_C * (1 + ROUND_OFF_RTOL)
 
 
 def test_reachable_lambda_min_paper():

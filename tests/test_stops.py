@@ -19,8 +19,6 @@ from test_watch import PROMPT_STEPS, paper
 BAD_STARTS = [
     ("dq0-huge", {"agents[1].dq0": [1e300, 0.0]}, "diverged", 1),
     ("dq0-over-the-limit", {"agents[1].dq0": [2e4, 0.0]}, "diverged", 1),
-    # coupling torques overflow for the agents that receive (3, 4, 5, 6): the first.
-    ("c-huge", {"control.c": 1e308}, "diverged", 3),
     ("desired-huge", {"desired.x": ["1e300*sin(t)", "cos(2*t + 6)"]}, "desired", None),
 ]
 

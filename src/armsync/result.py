@@ -232,9 +232,10 @@ class Result:
         # Made in memory, then written as bytes: HDF5 writing straight to a file that meets a
         # full disk ended the process with a segmentation fault (h5py 3.16, closing the
         # file); a plain write raises OSError(ENOSPC), which the command line reports.
-        data = self.to_xarray().to_netcdf(engine="h5netcdf")
+        ds = self.to_xarray()
 
         def write(tmp):
+            data = ds.to_netcdf(engine="h5netcdf")  # bytes (a memoryview)
             with open(tmp, "wb") as fh:
                 fh.write(data)
 
