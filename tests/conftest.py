@@ -14,6 +14,19 @@ import pytest
 from armsync.engine import clear_compiled
 
 
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Any simulation fails the test: a bad input must be refused before one starts."""
+    import armsync.scenario
+    import armsync.scenario.run
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a bad input reached the simulation")
+
+    monkeypatch.setattr(armsync.scenario, "run_scenario", refuse)
+    monkeypatch.setattr(armsync.scenario.run, "simulate", refuse)
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
     """Drop each module's compiled programs when the module is done, so that a test process

@@ -20,8 +20,6 @@ from pathlib import Path
 
 import pytest
 
-import armsync.scenario
-import armsync.scenario.run
 from armsync.cli import EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, main
 from armsync.io import staged_folder
 from armsync.robots.urdf import shipped_urdf
@@ -312,16 +310,6 @@ def urdf_files(root: Path, fig4: str):
                        ("link", "urdf-link.urdf"), ("f01", "urdf-f01.urdf"),
                        ("nan", "urdf-nan.urdf"), ("inf-mass", "urdf-inf-mass.urdf")]:
         (root / f"urdf-{name}.toml").write_text(urdf_scenario(fig4, urdf))
-
-
-@pytest.fixture
-def no_simulation(monkeypatch):
-    """Any simulation fails the test: a bad input must be refused before one starts."""
-    def refuse(*args, **kwargs):
-        raise AssertionError("a bad input reached the simulation")
-
-    monkeypatch.setattr(armsync.scenario, "run_scenario", refuse)
-    monkeypatch.setattr(armsync.scenario.run, "simulate", refuse)
 
 
 def run_cli(argv: list[str], capsys) -> tuple[int, str]:

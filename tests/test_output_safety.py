@@ -51,15 +51,6 @@ def every_file(root: Path) -> set[str]:
     return {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
 
 
-@pytest.fixture
-def no_simulation(monkeypatch):
-    def refuse(*args, **kwargs):
-        raise AssertionError("a refused output reached the simulation")
-
-    monkeypatch.setattr(armsync.scenario, "run_scenario", refuse)
-    monkeypatch.setattr(armsync.scenario.run, "simulate", refuse)
-
-
 def fig4_named(name: str, description: str | None = None) -> str:
     text = export_toml(load_scenario("paper-fig4"))
     for key, value in (("name", name), ("description", description)):
