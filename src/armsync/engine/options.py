@@ -11,6 +11,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from armsync.engine.rosenbrock import Rodas4, Rodas5P, Ros34PW2
 from armsync.errors import SimulationError
 
 # The explicit solvers run their stages in a plain lax.while_loop rather than diffrax's
@@ -23,7 +24,16 @@ SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
     "dopri5": functools.partial(diffrax.Dopri5, scan_kind="lax"),
     "dopri8": functools.partial(diffrax.Dopri8, scan_kind="lax"),
     "kvaerno5": diffrax.Kvaerno5,
+    # The stiff path (armsync.engine.rosenbrock): L-stable, one exact Jacobian and one LU
+    # per step.
+    "rodas4": Rodas4,
+    "rodas5p": Rodas5P,
+    "ros34pw2": Ros34PW2,
 }
+# "auto": the explicit or the stiff path, chosen per run at t0 (armsync.engine.stiffness).
+AUTO = "auto"
+METHODS = (AUTO, *SOLVERS)
+STIFF_METHODS = frozenset({"kvaerno5", "rodas4", "rodas5p", "ros34pw2"})
 
 # "trajectory": states and signals on the save grid; "metrics": only what the metrics need
 # (per-agent error, |det J|, effort on the save grid), 3 floats per agent and instant.
@@ -43,10 +53,12 @@ class SolverOptions:
     """How to integrate, and when a run stops.
 
     Attributes:
-        method: one of ``SOLVERS``. Dopri8 is the default: on the paper's six cases (exact
-            and damped inverse) it reached 1e-6 m against a Dopri8 1e-13 reference at the
-            lowest cost of the candidates measured (Tsit5 and Dopri8 at rtol 1e-9..1e-11);
-            see docs/solvers.md.
+        method: ``"auto"`` (the default) or one of ``SOLVERS``. ``"auto"`` runs Dopri8,
+            or Rodas5P where the closed loop is stiff at t0
+            (:func:`armsync.engine.stiffness.choose_method`). Dopri8: on the paper's six
+            cases (exact and damped inverse) it reached 1e-6 m against a Dopri8 1e-13
+            reference at the lowest cost of the candidates measured (Tsit5 and Dopri8 at
+            rtol 1e-9..1e-11); see docs/solvers.md.
         rtol, atol: local error tolerances of the adaptive controller. With the defaults the
             worst task-space error over those cases was 1.6e-7 m (the sensitive
             ``paper-fig5`` damped run); looser settings gave up to 1.4e-4 m there.
@@ -68,7 +80,7 @@ class SolverOptions:
             all are counted. Only laws with a trigger keep any.
     """
 
-    method: str = "dopri8"
+    method: str = AUTO
     rtol: float = 1e-11
     atol: float = 1e-13
     dt0: float | None = None
@@ -87,9 +99,9 @@ class SolverOptions:
         if self.error_norm not in ERROR_NORMS:
             raise SimulationError(f"solver.error_norm = {self.error_norm!r}: expected one of "
                                   f"{', '.join(ERROR_NORMS)}")
-        if self.method not in SOLVERS:
+        if self.method not in METHODS:
             raise SimulationError(
-                f"solver.method = {self.method!r}: expected one of {', '.join(SOLVERS)}"
+                f"solver.method = {self.method!r}: expected one of {', '.join(METHODS)}"
             )
         for name in ("rtol", "atol", "speed_limit", "desired_limit", "dt_min"):
             v = getattr(self, name)
@@ -117,6 +129,9 @@ class SolverOptions:
 
     def setup(self) -> Setup:
         """What a compiled solve is built for; everything else it reads as values."""
+        if self.method == AUTO:
+            raise SimulationError("solver.method = 'auto' is resolved per run "
+                                  "(armsync.engine.single.resolve_method) before compiling")
         return Setup(method=self.method, error_norm=self.error_norm, watch=self.watch,
                      event_log=self.event_log)
 

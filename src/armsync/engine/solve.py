@@ -14,6 +14,7 @@ segment does.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import functools
 
 import diffrax
@@ -31,6 +32,7 @@ from armsync.engine.closed_loop import (Problem, Segment, desired_derivatives, f
 from armsync.engine.guard import PassageLog, StepGuard
 from armsync.engine.layout import law_state_of
 from armsync.engine.options import SOLVERS, Limits, Setup
+from armsync.engine.rosenbrock import AbstractRosenbrockW
 from armsync.engine.progress import meter
 from armsync.engine.watch import Margins, margins, stop_value
 from armsync.schedules import work_indicator
@@ -100,6 +102,14 @@ def error_norm(name: str):
     return _nan_is_inf(optx.max_norm if name == "max" else optx.rms_norm)
 
 
+def scaled_error(y0, y1, y_error, segment, *, norm):
+    """The step's error as the step-size controller scales it (diffrax's PIDController):
+    norm(y_error / (atol + rtol max(|y0|, |y1|))); <= 1 passes."""
+    limits = segment.limits
+    scale = limits.atol + limits.rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
+    return norm(y_error / scale)
+
+
 def _code(value):
     return jnp.asarray(value, jnp.int32)
 
@@ -144,6 +154,9 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
     times, their log entries)).
     """
     solver = SOLVERS[setup.method]()
+    if isinstance(solver, AbstractRosenbrockW):
+        solver = dataclasses.replace(solver, error_ratio=functools.partial(scaled_error,
+                                                            norm=error_norm(setup.error_norm)))
     watch = setup.watch
 
     def event_value(t, y, args, **kwargs):

@@ -20,7 +20,7 @@ from armsync.graph import Digraph
 from armsync.robots import AbstractArm, robot_from_table
 from armsync.validate import Problems, no_unknown, real
 from armsync.schedules import AlwaysOn, Schedule, schedule_from_table
-from armsync.engine import ERROR_NORMS, SOLVERS, SolverOptions
+from armsync.engine import ERROR_NORMS, METHODS, SolverOptions
 from armsync.engine.options import MAX_EVENT_LOG
 
 __all__ = [
@@ -388,8 +388,8 @@ def parse_schedule(data, law: str) -> Schedule:
 def parse_solver(data, inverse: str) -> SolverOptions:
     s = read_table(data, "solver", "solver", SOLVER_KEYS, required=False)
     method = s.get("method", SolverOptions().method)
-    if method not in SOLVERS:
-        raise ScenarioError(f"solver.method = {method!r}: expected one of {', '.join(SOLVERS)}")
+    if method not in METHODS:
+        raise ScenarioError(f"solver.method = {method!r}: expected one of {', '.join(METHODS)}")
     defaults = SolverOptions()
     kwargs: dict[str, Any] = dict(method=method)
     kwargs["rtol"] = read_number(s, "rtol", "solver", default=defaults.rtol, gt=0)
