@@ -199,7 +199,7 @@ def test_dict_scenario_and_defaults():
     assert s.control.k.tolist() == [335, 335, 0, 0]
     # Defaults documented in docs/scenarios.md.
     assert s.control.inverse == "exact" and s.control.damping == 0.05
-    assert s.solver.method == "dopri8" and s.solver.rtol == 1e-11 and s.solver.atol == 1e-13
+    assert s.solver.method == "auto" and s.solver.rtol == 1e-11 and s.solver.atol == 1e-13
     assert s.solver.singular_threshold == 1e-3 and s.solver.speed_limit == 1e4
     assert s.solver.max_steps == 2_000_000 and s.solver.dt0 is None
     assert s.csv is False

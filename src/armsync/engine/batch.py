@@ -32,8 +32,8 @@ from armsync.engine.closed_loop import Network, Problem
 from armsync.engine.guard import refine_passages
 from armsync.engine.layout import flatten, law_state_of, unflatten
 from armsync.engine.options import SAVE_MODES, SolverOptions
-from armsync.engine.single import (initial_law_state, passage_records, save_times,
-                                   singular_start)
+from armsync.engine.single import (initial_law_state, passage_records, resolve_method,
+                                   save_times, singular_start, solver_record)
 from armsync.engine.solve import compile_once, compiled_solver, save_window
 from armsync.engine.status import TIE, diagnosis_dict, status_of
 from armsync.errors import SimulationError
@@ -114,6 +114,8 @@ class BatchResult:
         passages: per run, the logged passages through det J = 0 while unwatched (as
             :attr:`armsync.result.Result.passages`; in ``"stack"`` mode the runs share one
             log, so a run may list fewer than it had); passage_counts: (B, N) all of them.
+        solver: the solver options run (:func:`armsync.engine.single.solver_record`: with
+            ``"auto"``, the method chosen from the first run, and why).
         communication: per run, what crossed the network
             (:class:`armsync.communication.log.CommunicationLog`; ``"vmap"`` mode; None
             where the law does not say).
@@ -133,6 +135,7 @@ class BatchResult:
     passages: list | None = None
     passage_counts: np.ndarray | None = None
     communication: list | None = None
+    solver: dict | None = None
 
 
 def simulate_batch(
@@ -204,6 +207,14 @@ def simulate_batch(
     v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents))),
                             law_state))
     laws = (lawb, pb, sb, eb)
+    # One compiled program, one method: "auto" decides from the first run (for "stack",
+    # with the size of the stacked state the stiff path would factor).
+    first = Problem(network=network,
+                    control=_with(control, lawb, [jnp.asarray(v[0]) for v in lawb.values()]),
+                    desired=eqx.tree_at(lambda d: d.params, desired, jnp.asarray(pb[0])),
+                    starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]))
+    solver, choice = resolve_method(solver, first, v0[0], t0, t1, seg_ends[0],
+                                    state_size=v0.shape[-1] * (b if mode == "stack" else 1))
     if mode == "vmap":
         out, compile_s, run_s = _solve_vmap(network, control, desired, solver, ts, v0, laws,
                                             seg_ends, save)
@@ -231,7 +242,7 @@ def simulate_batch(
             v_end[r], events[0], desired) for r in range(b)]
     return BatchResult(t=np.asarray(ts), t_end=t_end, status=statuses, num_steps=steps,
                        mode=mode, passages=records, passage_counts=np.asarray(log.counts),
-                       communication=communication,
+                       communication=communication, solver=solver_record(solver, choice),
                        timings=dict(compile_s=compile_s, run_s=run_s, per_run_s=run_s / b),
                        **series)
 

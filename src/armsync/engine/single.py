@@ -12,14 +12,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync.control.base import AbstractLaw, RunRecord
-from armsync.engine.closed_loop import (Network, Problem, closed_loop, jacobian_measures,
-                                        law_inputs, metric_signals)
+from armsync.engine.closed_loop import (Network, Problem, Segment, closed_loop,
+                                        jacobian_measures, law_inputs, metric_signals)
 from armsync.engine.guard import refine_passages
 from armsync.engine.layout import flatten, law_state_of, unflatten
-from armsync.engine.options import SAVE_MODES, SolverOptions
+from armsync.engine.options import AUTO, SAVE_MODES, SolverOptions
 from armsync.engine.progress import progress_bar
 from armsync.engine.solve import compile_once, compiled_solver, save_window
 from armsync.engine.status import diagnosis_dict, status_of
+from armsync.engine.stiffness import MethodChoice, choose_method
 from armsync.errors import SimulationError
 from armsync.result import Result
 from armsync.schedules import Schedule, work_indicator
@@ -51,6 +52,33 @@ def singular_start(network: Network, control: AbstractLaw, work0: float, q0,
     th = options.singular_threshold or 0.0
     bad = in_use & (((th > 0) & (manip <= th)) | ((inverse == "exact") & (manip == 0.0)))
     return [(int(i), float(manip[i])) for i in np.flatnonzero(bad)]
+
+
+def resolve_method(solver: SolverOptions, problem: Problem, v0, t0: float, t1: float,
+                   seg_ends: np.ndarray, state_size: int | None = None
+                   ) -> tuple[SolverOptions, MethodChoice | None]:
+    """``solver`` with ``method = "auto"`` replaced by the method
+    :func:`armsync.engine.stiffness.choose_method` picks from the first segment at t0, and
+    that choice (None when a method was named). ``state_size``: the size of the state the
+    solve integrates, when it is not v0's (a stacked batch)."""
+    if solver.method != AUTO:
+        return solver, None
+    work = float(work_indicator(0.5 * (t0 + float(seg_ends[0])), problem.starts,
+                                problem.ends))
+    n = problem.network.n_agents
+    segment = Segment(problem=problem, work=jnp.asarray(work), in_use=jnp.ones(n, bool),
+                      watched=jnp.zeros(n, bool), sign=jnp.ones(n))
+    choice = choose_method(t0, t1, v0, segment, rtol=solver.rtol, state_size=state_size)
+    return dataclasses.replace(solver, method=choice.method), choice
+
+
+def solver_record(solver: SolverOptions, choice: MethodChoice | None) -> dict:
+    """The solver options a result records: those run, and for ``"auto"`` the choice
+    (``method_requested = "auto"``, ``choice``: :meth:`MethodChoice.as_dict`)."""
+    record = dataclasses.asdict(solver)
+    if choice is not None:
+        record.update(method_requested=AUTO, choice=choice.as_dict())
+    return record
 
 
 def first_work_flag(schedule: Schedule, t0: float, ends: np.ndarray) -> float:
@@ -127,6 +155,9 @@ def simulate(
                       ends=ends)
     v0 = flatten((jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents)),
                  initial_law_state(problem, t0, q0))
+    start = time.perf_counter()
+    solver, choice = resolve_method(solver, problem, v0, t0, t1, seg_ends)
+    choice_s = time.perf_counter() - start
     solve = compiled_solver(solver.setup(), save, save_window(ts, seg_ends), progress)
     inputs = (problem, v0, jnp.asarray(ts), jnp.asarray(seg_ends), solver.limits())
     start = time.perf_counter()
@@ -177,7 +208,7 @@ def simulate(
     signals_s = time.perf_counter() - start
     stats = {k: int(np.asarray(v)) for k, v in stats.items()}
     timings = dict(compile_s=compile_s, run_s=run_s, signals_s=signals_s,
-                   compile_reused=reused)
+                   compile_reused=reused, choice_s=choice_s)
     return Result(
         t=t_out,
         effort=effort,
@@ -186,7 +217,7 @@ def simulate(
         status=status,
         t_span=(t0, t1),
         work_fraction=float(schedule.work_fraction(t0, t1)),
-        solver=dataclasses.asdict(solver),
+        solver=solver_record(solver, choice),
         stats=stats,
         timings=timings,
         metadata=dict(metadata or {}, save=save),
