@@ -128,8 +128,9 @@ def inverse_in_use(network: PaperNetwork, work: float) -> np.ndarray:
 
 
 def integrate_with_watch(network: PaperNetwork, q0, dq0, work_intervals, t0, t1, *,
-                         threshold, rtol=1e-12, atol=1e-12):
-    """DOP853 from switch to switch with scipy's event location: the run stops where a
+                         threshold, rtol=1e-12, atol=1e-12, method="DOP853"):
+    """DOP853 (or ``method``, e.g. Radau for a stiff loop) from switch to switch with
+    scipy's event location: the run stops where a
     watched agent's sign_i det J_i falls to ``threshold`` (sign_i taken at the segment's
     start); the other agents' det J_i = 0 crossings are recorded.
 
@@ -154,7 +155,7 @@ def integrate_with_watch(network: PaperNetwork, q0, dq0, work_intervals, t0, t1,
                     return det_jacobians(network, yy)[i]
                 cross.terminal, cross.direction = False, 0
                 events.append(cross)
-        sol = solve_ivp(network.rhs, (a, b), y, method="DOP853", rtol=rtol, atol=atol,
+        sol = solve_ivp(network.rhs, (a, b), y, method=method, rtol=rtol, atol=atol,
                         args=(work,), events=events)
         assert sol.status >= 0, sol.message
         for i, times in enumerate(sol.t_events):

@@ -1,0 +1,164 @@
+"""The stiff path (armsync.engine.rosenbrock) and ``solver.method = "auto"``.
+
+- the methods' orders and L-stability on problems with known solutions;
+- the engine's stiff path on a stiff hybrid closed loop (paper-fig4 with k twenty times
+  the paper's: spectral radius 1.5e4 1/s; switches and the singular watch's stop) against
+  the independent NumPy implementation integrated by scipy's Radau;
+- what "auto" chooses, and that it says so;
+- a stiff batch equal to its runs alone.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from armsync.engine.rosenbrock import Rodas4, Rodas5P, Ros34PW2
+from armsync.engine.stiffness import STIFF_METHOD, STIFF_RTOL_MIN, STIFF_STEP
+from armsync.scenario import load_scenario, run_scenario
+from armsync.scenario.run import replace_solver
+from armsync.scenario.schema import scenario_from_dict
+
+from paper_reference import integrate_with_watch
+from test_watch import positions, reference
+
+jax.config.update("jax_enable_x64", True)
+
+# Constant-step convergence: the observed rate over a halving of h is within 0.3 of the
+# order once the error is well above round-off (the errors here are 1e-5..1e-11).
+RATE_SLACK = 0.3
+# The stiff path at rtol 1e-10 against Radau at 1e-12 over 1.6 s: their end-effectors
+# agree near 1e-9 m; 1e-7 m (the explicit cross-checks' X_AGREEMENT) leaves two decades.
+X_AGREEMENT = 1e-7
+# Stop times: both locate the stop on their dense output (bisection to 1e-10 s here).
+T_AGREEMENT = 1e-6
+
+
+def _rates(solver, field, y0, t1, exact, ns=(20, 40, 80)):
+    errs = []
+    for n in ns:
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(field), solver, 0.0, t1, t1 / n,
+                                  jnp.asarray(y0), max_steps=1000,
+                                  stepsize_controller=diffrax.ConstantStepSize())
+        errs.append(float(np.max(np.abs(np.asarray(sol.ys[-1]) - exact))))
+    return np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+
+
+def _decay(t, y, args):
+    # y1' = -(1 + sin(t)/2) y1, y2' = cos(t) y1 (a non-autonomous pair with a closed form).
+    return jnp.stack([-(1 + 0.5 * jnp.sin(t)) * y[0], jnp.cos(t) * y[0]])
+
+
+def _decay_exact(t1):
+    from scipy.integrate import quad
+    y1 = lambda t: np.exp(-t + 0.5 * (np.cos(t) - 1.0))  # noqa: E731
+    return np.array([y1(t1), quad(lambda t: np.cos(t) * y1(t), 0.0, t1, epsabs=1e-14)[0]])
+
+
+# ROS34PW2 with a fresh J every step, and with the J of t = 0 for the whole run: a W-method
+# keeps its order whatever matrix it is given. (A refresh every few steps mixes the two
+# within one run: each error is O(h^3) but the refresh instants move with h, so a rate
+# measured from two runs is not the order.)
+@pytest.mark.parametrize("solver, order", [(Rodas4(), 4), (Rodas5P(), 5),
+                                           (Ros34PW2(jacobian_age=1), 3),
+                                           (Ros34PW2(jacobian_age=10**9), 3)])
+def test_order_on_a_smooth_problem(solver, order):
+    rates = _rates(solver, _decay, [1.0, 0.0], 2.0, _decay_exact(2.0))
+    assert np.all(rates >= order - RATE_SLACK), rates
+
+
+@pytest.mark.parametrize("solver", [Rodas4(), Rodas5P(), Ros34PW2()])
+def test_l_stable_one_step_damps_a_stiff_mode(solver):
+    """y' = lambda (y - cos t) - sin t, y(0) = 2 (exact: cos t + e^{lambda t}): one step of
+    h = 0.1 with h lambda = -1e7 leaves the fast mode's 1 at (almost) 0 (R(inf) = 0), where
+    an explicit method blows it up and a merely A-stable one keeps it (|R(inf)| = 1, the
+    trapezoidal rule: y1 - cos(0.1) = -1). What is left, ~1e-6, is the slow part's local
+    error at this h (the stage order of the methods)."""
+    lam = -1e8
+
+    def field(t, y, args):
+        return lam * (y - jnp.cos(t)) - jnp.sin(t)
+
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(field), solver, 0.0, 0.1, 0.1,
+                              jnp.array([2.0]), stepsize_controller=diffrax.ConstantStepSize())
+    assert abs(float(sol.ys[-1][0]) - np.cos(0.1)) < 1e-4
+
+
+def stiff_paper(t1=1.6):
+    data = copy.deepcopy(load_scenario("paper-fig4").raw)
+    data["control"]["k"] = 20 * 335
+    data["simulation"]["t1"] = t1
+    data.setdefault("output", {})["settle_time"] = 0.0
+    return scenario_from_dict(data)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["ros34pw2", "rodas5p"])
+def test_stiff_path_matches_radau_through_switches_and_the_stop(method):
+    sc = stiff_paper()
+    run = run_scenario(replace_solver(sc, method=method, rtol=1e-10, atol=1e-12))
+    net = reference(sc)
+    t0, t1 = sc.t_span
+    ref = integrate_with_watch(net, sc.q0, sc.dq0, sc.schedule.work_intervals(t0, t1), t0, t1,
+                               threshold=sc.solver.singular_threshold or 0.0, method="Radau")
+    if ref["stopped_agent"] is None:
+        assert run.status.code == "ok", run.status.message
+    else:
+        assert run.status.code == "singular", run.status.message
+        assert run.status.agent == ref["stopped_agent"] + 1
+        assert abs(run.status.t - ref["t_end"]) <= T_AGREEMENT
+    np.testing.assert_allclose(run.x[-1], positions(net, ref["y_end"]), atol=X_AGREEMENT)
+
+
+def test_auto_takes_the_stiff_path_where_stability_would_bound_the_step():
+    run = run_scenario(replace_solver(stiff_paper(t1=0.3), rtol=1e-6, atol=1e-8))
+    choice = run.solver["choice"]
+    assert run.solver["method_requested"] == "auto"
+    assert run.solver["method"] == STIFF_METHOD == choice["method"]
+    # The field's spectral radius: k / the smallest eigenvalue of M at q0, about 1.5e4 1/s.
+    assert 1e4 < choice["spectral_radius"] < 3e4
+    assert choice["stability_step"] < STIFF_STEP
+    assert "stiff" in choice["reason"]
+    tight = run_scenario(replace_solver(stiff_paper(t1=0.05), rtol=0.1 * STIFF_RTOL_MIN))
+    assert tight.solver["method"] == "dopri8"
+
+
+def test_auto_keeps_the_paper_explicit():
+    run = run_scenario(replace_solver(load_scenario("paper-fig4"), rtol=1e-6, atol=1e-8))
+    assert run.solver["method"] == "dopri8"
+    assert run.solver["choice"]["reason"].startswith("not stiff")
+    assert 700 < run.solver["choice"]["spectral_radius"] < 760  # k / lambda_min(M) = 731
+    run = run_scenario(load_scenario("paper-fig4"))
+    assert run.solver["method"] == "dopri8"
+    assert run.solver["choice"]["spectral_radius"] is None  # rtol 1e-11: not estimated
+    # and the stop it is known for (docs, README: 1.1669 s) is unchanged
+    assert abs(run.status.t - 1.1669) < 5e-4
+
+
+def test_a_named_method_is_run_as_named():
+    run = run_scenario(replace_solver(stiff_paper(t1=0.05), method="dopri5"))
+    assert run.solver["method"] == "dopri5" and "choice" not in run.solver
+
+
+@pytest.mark.slow  # 27 s on 2 cores: the vmapped Rodas5P program compiles slowly
+def test_stiff_batch_equals_its_runs():
+    import dataclasses
+
+    from armsync.engine.batch import Variation, simulate_batch
+    from armsync.scenario.schema import build_control, build_network
+    sc = replace_solver(stiff_paper(t1=0.05), method="rodas5p", rtol=1e-8, atol=1e-10)
+    q0 = np.stack([sc.q0, sc.q0 + 0.01])
+    batch = simulate_batch(build_network(sc), build_control(sc), sc.schedule, sc.desired,
+                           sc.t_span, Variation(q0=q0), q0=sc.q0, dq0=sc.dq0,
+                           solver=sc.solver, save_dt=sc.save_dt)
+    assert batch.solver["method"] == "rodas5p"
+    for r in range(2):
+        alone = run_scenario(dataclasses.replace(sc, q0=q0[r]))
+        # one program for both members: their steps differ, so agree to the tolerance
+        np.testing.assert_allclose(batch.q[r, -1], alone.q[-1], atol=1e-6)
+
