@@ -23,6 +23,7 @@ JAX's own ``jax_compilation_cache_dir`` before is kept.
 from __future__ import annotations
 
 import os
+import sys
 
 __all__ = ["DEFAULT_CACHE", "configure", "ensure_configured", "import_defaults"]
 
@@ -32,11 +33,16 @@ _state = {"configured": False, "cache_dir": None}
 
 
 def import_defaults() -> None:
-    """float64 and the ``EQX_ON_ERROR`` default (see the module docstring). Idempotent."""
-    os.environ.setdefault("EQX_ON_ERROR", "nan")
-    import jax
+    """float64 and the ``EQX_ON_ERROR`` default (see the module docstring). Idempotent.
 
-    jax.config.update("jax_enable_x64", True)
+    JAX is not imported here (it takes 2-3 s, which ``armsync --help`` and ``armsync list``
+    need not pay): when it is not loaded yet, ``JAX_ENABLE_X64`` in the environment makes
+    it start in float64 whenever it is; when it is, its flag is set."""
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
+    if "jax" in sys.modules:
+        sys.modules["jax"].config.update("jax_enable_x64", True)
+    else:
+        os.environ["JAX_ENABLE_X64"] = "1"
 
 
 def configure(*, cache_dir: str | os.PathLike | None = "default") -> dict:

@@ -73,7 +73,8 @@ def one_line_warning(message, category, filename, lineno, file=None, line=None):
 def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    ensure_configured()  # the persistent compilation cache (armsync.config)
+    if getattr(args, "compiles", True):
+        ensure_configured()  # the persistent compilation cache (armsync.config)
     try:
         with stop_on_signals() as received:
             code = args.func(args)

@@ -17,7 +17,7 @@ FORMATS = ("png", "pdf", "svg")
 def add_commands(sub) -> None:
     """The subparsers of this module's commands."""
     add_command(sub, "list", help="list the built-in scenarios", func=_cmd_list, exits=False,
-                examples="armsync list")
+                examples="armsync list").set_defaults(compiles=False)
 
     show = add_command(
         sub, "show", help="print the parsed scenario, graph and schedule facts, or the "
@@ -245,8 +245,14 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from armsync.scenario import builtin_names, load_scenario
+    """Names and descriptions read straight from the built-in files (loading and checking
+    each scenario, as ``show`` does, took 7-12 s; the test suite loads every one)."""
+    import tomllib
+    from importlib import resources
 
-    for name in builtin_names():
-        print(f"{name}: {load_scenario(name).description}")
+    folder = resources.files("armsync").joinpath("scenario", "builtin")
+    for item in sorted(folder.iterdir(), key=lambda p: p.name):
+        if item.name.endswith(".toml"):
+            data = tomllib.loads(item.read_text(encoding="utf-8"))
+            print(f"{item.name[:-5]}: {data.get('description', '')}")
     return EXIT_OK
