@@ -40,12 +40,15 @@ T_AGREEMENT = 1e-6
 
 
 def _rates(solver, field, y0, t1, exact, ns=(20, 40, 80)):
-    errs = []
-    for n in ns:
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(field), solver, 0.0, t1, t1 / n,
+    # One compiled solve for every h (dt0 is a value): a compile per h cost 1 s each.
+    @jax.jit
+    def end(dt0):
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(field), solver, 0.0, t1, dt0,
                                   jnp.asarray(y0), max_steps=1000,
                                   stepsize_controller=diffrax.ConstantStepSize())
-        errs.append(float(np.max(np.abs(np.asarray(sol.ys[-1]) - exact))))
+        return sol.ys[-1]
+
+    errs = [float(np.max(np.abs(np.asarray(end(t1 / n)) - exact))) for n in ns]
     return np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
 
 
