@@ -20,11 +20,13 @@ from pathlib import Path
 
 import pytest
 
-from armsync.cli import EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, main
+from armsync.cli import EXIT_BAD_INPUT, EXIT_BROKEN_PIPE
 from armsync.io import staged_folder
 from armsync.robots.urdf import shipped_urdf
 from armsync.scenario import load_scenario
 from armsync.scenario.edit import export_toml
+
+from cli_run import run_cli as shared_run_cli
 
 # A read-only place for "--out not writable": /sys is mounted read-only for every user,
 # root included (a chmod'ed folder would not stop root).
@@ -315,11 +317,8 @@ def urdf_files(root: Path, fig4: str):
 def run_cli(argv: list[str], capsys) -> tuple[int, str]:
     """``armsync.cli.main(argv)``'s exit code (argparse's SystemExit included) and
     stderr."""
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    return code, capsys.readouterr().err
+    code, _, err = shared_run_cli(argv, capsys)
+    return code, err
 
 
 @pytest.mark.parametrize("command, expected", [*CATALOGUE, NOT_WRITABLE])

@@ -19,7 +19,7 @@ import pytest
 
 import armsync.result
 import armsync.scenario
-from armsync.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, main
+from armsync.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
 from armsync.io import (MANIFEST, STAGING_FILE, FolderError, atomic_write, clean_leftovers,
                         manifest_problems, replace_problems, staged_folder, swap_folder,
                         write_manifest)
@@ -27,6 +27,8 @@ from armsync.report.run_outputs import estimate_result_bytes, write_run_folder
 from armsync.result_io import load_result
 from armsync.scenario import load_scenario, run_scenario
 from armsync.scenario.edit import export_toml
+
+from cli_run import run_cli
 
 # paper-fig4 cut to 0.3 s: a few seconds of compile and run.
 SHORT_T1, SHORT_T0 = 0.3, 0.2
@@ -60,15 +62,6 @@ def listing(folder: Path) -> dict[str, bytes]:
 def siblings(out: Path) -> list[str]:
     """The temporary folders a write of ``out`` may leave beside it."""
     return sorted(p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}."))
-
-
-def run_cli(argv, capsys) -> tuple[int, str, str]:
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def test_a_second_run_replaces_the_folder_whole(short_file, tmp_path, capsys):

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 import armsync.cli.simulate
 import armsync.scenario
-from armsync.cli import EXIT_BAD_INPUT, main
+from armsync.cli import EXIT_BAD_INPUT
 from armsync.cli.terminal import terminal_text
 from armsync.errors import ArmsyncError, FolderError
 from armsync.io import TEMP_SUFFIX, file_component, path_inside, staged_folder
@@ -28,18 +28,11 @@ from armsync.scenario import load_scenario
 from armsync.scenario.edit import export_toml
 from armsync.sweep.chunks import clean_sweep_leftovers
 
+from cli_run import run_cli
+
 # Names that would leave the output folder if they became paths.
 HOSTILE_NAMES = ["../../../../tmp/armsync-escape", "/tmp/armsync-escape-abs", "a/../../b",
                  "..", ".hidden", "-rf", "x\x00y", "café\u202eexe.gnp"]
-
-
-def run_cli(argv, capsys) -> tuple[int, str, str]:
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def listing(folder: Path) -> dict[str, bytes]:
