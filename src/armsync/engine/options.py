@@ -33,7 +33,6 @@ SOLVERS: dict[str, Callable[[], diffrax.AbstractSolver]] = {
 # "auto": the explicit or the stiff path, chosen per run at t0 (armsync.engine.stiffness).
 AUTO = "auto"
 METHODS = (AUTO, *SOLVERS)
-STIFF_METHODS = frozenset({"kvaerno5", "rodas4", "rodas5p", "ros34pw2"})
 
 # "trajectory": states and signals on the save grid; "metrics": only what the metrics need
 # (per-agent error, |det J|, effort on the save grid), 3 floats per agent and instant.
