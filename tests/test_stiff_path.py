@@ -165,3 +165,68 @@ def test_stiff_batch_equals_its_runs():
         # one program for both members: their steps differ, so agree to the tolerance
         np.testing.assert_allclose(batch.q[r, -1], alone.q[-1], atol=1e-6)
 
+
+
+def _segment_at(sc, work: float, seed: int = 0):
+    """(t, a perturbed flat state, the Segment) of scenario ``sc`` with the work flag
+    ``work``: the inputs of the stiff path's Jacobian away from any special point."""
+    from armsync.engine.closed_loop import Problem, Segment
+    from armsync.engine.layout import flatten
+    from armsync.engine.single import initial_law_state
+    from armsync.scenario.schema import build_control, build_network
+    network, control = build_network(sc), build_control(sc)
+    t0, t1 = sc.t_span
+    starts, ends = sc.schedule.as_arrays(t0, t1)
+    problem = Problem(network=network, control=control, desired=sc.desired, starts=starts,
+                      ends=ends)
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(sc.q0) + rng.uniform(-0.2, 0.2, np.shape(sc.q0))
+    dq0 = rng.uniform(-0.5, 0.5, np.shape(sc.q0))
+    n = network.n_agents
+    v = flatten((jnp.asarray(q0), jnp.asarray(dq0), jnp.asarray(rng.uniform(0, 1, n))),
+                initial_law_state(problem, t0, q0, dq0))
+    segment = Segment(problem=problem, work=jnp.asarray(work), in_use=jnp.ones(n, bool),
+                      watched=jnp.zeros(n, bool), sign=jnp.ones(n))
+    return jnp.asarray(t0 + 0.37 * (t1 - t0)), v, segment
+
+
+# The structured linearisation sums the same products in another order: agreement to a
+# few hundred ulps of the largest entry.
+JACOBIAN_AGREEMENT = 1e-13
+
+
+def _check_structured_jacobian(sc, work):
+    from armsync.engine.jacobian import dense_linearisation, edge_linearisation, is_structured
+    t, v, segment = _segment_at(sc, work)
+    assert is_structured(segment)
+    *exact, dense = (np.asarray(a) for a in jax.jit(dense_linearisation)(t, v, segment))
+    *ours, structured = (np.asarray(a) for a in jax.jit(edge_linearisation)(t, v, segment))
+    assert np.max(np.abs(structured - dense)) <= JACOBIAN_AGREEMENT * np.max(np.abs(dense))
+    for mine, theirs in zip(ours, exact, strict=True):  # f and df/dt
+        assert np.max(np.abs(mine - theirs)) <= JACOBIAN_AGREEMENT * np.max(np.abs(theirs))
+    n = segment.problem.network.n_agents
+    coupled = [(r, c) for r, c in zip(*np.nonzero(dense), strict=True) if r % n != c % n]
+    if work:  # the coupling's blocks are there, not only the block diagonal
+        assert coupled and np.all(structured[tuple(np.transpose(coupled))] != 0)
+    else:  # in rest time law (9) applies nothing: no agent reads another
+        assert not coupled
+
+
+@pytest.mark.parametrize("name", ["paper-fig4", "paper-continuous"])
+@pytest.mark.parametrize("work", [0.0, 1.0])
+def test_structured_jacobian_equals_the_dense_one(name, work):
+    sc = load_scenario(name)
+    if work == 0.0 and sc.schedule.work_fraction(*sc.t_span) == 1:
+        pytest.skip("always working: no rest segment")
+    _check_structured_jacobian(sc, work)
+
+
+@pytest.mark.slow  # six Pandas: the column-by-column Jacobian compiles in ~10 s
+def test_structured_jacobian_equals_the_dense_one_on_pandas():
+    _check_structured_jacobian(load_scenario("panda-fig4"), 1.0)
+
+
+def test_a_law_with_a_state_gets_the_dense_jacobian():
+    from armsync.engine.jacobian import is_structured
+    _, _, segment = _segment_at(load_scenario("net-event"), 1.0)
+    assert not is_structured(segment)

@@ -55,6 +55,12 @@ class LawInputs(eqx.Module):
         coupling: the digraph (:class:`armsync.control.pinning.EdgeCoupling`).
         arms: the stacked arms (:class:`armsync.robots.base.AbstractArm`), for a law that
             evaluates kinematics elsewhere than at q (a measurement with noise).
+        held: None (the exact s_j on every edge), or n arrays of shape (E,), zero in
+            value: a law with :attr:`AbstractLaw.EDGE_COUPLED` then hears on edge e = (j ->
+            i) the value s_j with no derivative through it, plus ``held[.][e]``. The value
+            is unchanged; derivatives see agent i's field with its neighbours' s_j held,
+            and its dependence on what it hears through ``held`` (the stiff path's
+            structured Jacobian, :mod:`armsync.engine.jacobian`).
     """
 
     t: jnp.ndarray
@@ -69,6 +75,7 @@ class LawInputs(eqx.Module):
     ddxd: jnp.ndarray | None
     coupling: eqx.Module
     arms: eqx.Module | None = None
+    held: list | None = None
 
 
 class AbstractLaw(eqx.Module):
@@ -87,6 +94,11 @@ class AbstractLaw(eqx.Module):
     FEEDBACK_EVERY_AGENT: ClassVar[bool] = False
     # False when the law runs all the time and refuses a work/rest [schedule].
     USES_SCHEDULE: ClassVar[bool] = True
+    # True when agent i's torques read another agent j only through s_j on an edge j -> i,
+    # and only through the weighted sum of what i hears (sum_j a_ij s_j, taken from
+    # what it hears is shifted by ``LawInputs.held`` when that is given): the stiff path then forms the Jacobian from
+    # per-agent blocks and the edges (armsync.engine.jacobian) instead of column by column.
+    EDGE_COUPLED: ClassVar[bool] = False
 
     @abc.abstractmethod
     def torques(self, inputs: LawInputs, state=None, unit=None):

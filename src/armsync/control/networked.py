@@ -84,6 +84,8 @@ class NetworkedControl(PinningControl):
     kind: ClassVar[str] = "networked"
     TRIGGERED: ClassVar[bool] = True
     JUMPS: ClassVar[bool] = True
+    # Its torques read held, predicted or observed values from its own state.
+    EDGE_COUPLED: ClassVar[bool] = False
     TABLE_KEYS: ClassVar[frozenset] = TABLE_KEYS | PinningControl.TABLE_KEYS
     VARIABLE: ClassVar[dict] = {
         **PinningControl.VARIABLE,

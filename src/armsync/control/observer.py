@@ -123,6 +123,8 @@ class ObserverControl(PinningControl):
     kind: ClassVar[str] = "observer"
     TRIGGERED: ClassVar[bool] = True
     FEEDBACK_EVERY_AGENT: ClassVar[bool] = True
+    # Its torques read held, predicted or observed values from its own state.
+    EDGE_COUPLED: ClassVar[bool] = False
     USES_SCHEDULE: ClassVar[bool] = False
     TABLE_KEYS: ClassVar[frozenset] = (frozenset({"observer", "rate"} | set(BANKS))
                                        | PinningControl.TABLE_KEYS)

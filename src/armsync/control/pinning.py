@@ -152,6 +152,8 @@ class PinningControl(AbstractLaw):
 
     kind: ClassVar[str] = "intermittent"
     VARIABLE: ClassVar[dict] = {"k": "agent", "lam": "shared", "c": "shared"}
+    # Agent i reads s_j only through c sum_j a_ij (s_j - s_i), eq. (8).
+    EDGE_COUPLED: ClassVar[bool] = True
     # Keys of [control] beyond the family's common ones (armsync.scenario.schema.ControlSpec).
     TABLE_KEYS: ClassVar[frozenset] = frozenset({"posture", "posture_gain"})
 
@@ -238,9 +240,15 @@ class PinningControl(AbstractLaw):
         Returns:
             (coupling_torque, u, s), each a list of n arrays of shape (N,).
         """
+        held, senders = inputs.held, inputs.coupling.senders
+
+        def hold(s):  # LawInputs.held: s_j held on each edge, plus the offset
+            return [jax.lax.stop_gradient(sj)[senders] + dh for sj, dh in zip(s, held,
+                                                                              strict=True)]
+
         return self.torques_from(inputs.work, inputs.x, inputs.dx, inputs.dq, inputs.jac,
                                  inputs.xd, inputs.dxd, inputs.coupling, unit=unit,
-                                 q=inputs.q)
+                                 neighbour_s=None if held is None else hold, q=inputs.q)
 
     def sliding_variable(self, x, dx, dq, jac, xd, dxd):
         """s_i of eq. (6) of every agent (n rows), in the form ``self.sliding``, from the

@@ -102,10 +102,12 @@ def desired_derivatives(desired, t):
     return xd, dxd, ddxd
 
 
-def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state=None):
+def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state=None,
+                     held=None):
     """The closed loop on rows: ``q`` and ``dq`` are lists of n arrays of shape (N,), one per
     joint. ``work`` defaults to the schedule's indicator at ``t`` (closed intervals);
-    ``law_state`` is the law's own state (none for the paper's law).
+    ``law_state`` is the law's own state (none for the paper's law); ``held``: the
+    neighbours' s_j held on the edges (:attr:`armsync.control.base.LawInputs.held`), or None.
     Returns (ddq as a list of n arrays, the effort rate |u_i|^2, the signals)."""
     n = len(q)
     network = problem.network
@@ -119,7 +121,7 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state
     if work is None:
         work = work_indicator(t, problem.starts, problem.ends)
     inputs = LawInputs(t=t, work=work, q=q, dq=dq, x=x, dx=dx, jac=jac, xd=xd, dxd=dxd,
-                       ddxd=None, coupling=network.coupling, arms=network.arms)
+                       ddxd=None, coupling=network.coupling, arms=network.arms, held=held)
     tau_c, u, s = problem.control.torques(inputs, state=law_state, unit=unit)
     forces = [tau_c[j] + u[j] - cdq[j] for j in range(n)]
     compensation = problem.control.gravity_compensation(inputs, unit=unit)
@@ -160,6 +162,12 @@ def flat_field(t, v, segment: Segment):
     per-step work (stage sums, error norm, interpolation) then runs on one array instead of
     three, about half the step cost. sin/cos and s are computed once per evaluation
     (:func:`armsync._fastmath.materialize`)."""
+    return flat_field_and_s(t, v, segment)[0]
+
+
+def flat_field_and_s(t, v, segment: Segment, held=None):
+    """(:func:`flat_field` at (t, v), the agents' s_i as n rows of shape (N,)); ``held``:
+    see :func:`closed_loop_rows`."""
     problem = segment.problem
     n, d = problem.network.n_agents, problem.network.n_dof
     q, dq, _ = state_rows(v, n, d)
@@ -167,7 +175,7 @@ def flat_field(t, v, segment: Segment):
     state = law_state_of(v, n, d)
     unit = unit_like(t)
     ddq, effort, sig = closed_loop_rows(t, q, dq, problem, work=segment.work, unit=unit,
-                                        law_state=state)
+                                        law_state=state, held=held)
     # Written row by row into the output (in place) rather than concatenated: XLA fuses a
     # concatenation with the computation of its operands into one kernel that computes
     # element by element behind a branch on the output index, unvectorised.
@@ -178,7 +186,7 @@ def flat_field(t, v, segment: Segment):
     if state.shape[-1]:
         rate = law.state_rate(sig["inputs"], state)
         out = jax.lax.dynamic_update_slice_in_dim(out, rate, len(rows) * n, axis=-1)
-    return out
+    return out, sig["s"]
 
 
 def law_inputs(t, v, problem: Problem, work) -> LawInputs:

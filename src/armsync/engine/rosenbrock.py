@@ -163,7 +163,16 @@ class AbstractRosenbrock(diffrax.AbstractAdaptiveSolver):
     """A Rosenbrock method on a 1-D state with a dense, exact Jacobian (module docstring).
 
     Only for ODE terms (``diffrax.ODETerm``) whose state is one 1-D array, as the engine's
-    flat state is."""
+    flat state is.
+
+    Attributes:
+        linearisation: ``linearisation(terms, t, y, args)`` -> (f, df/dt, df/dy) at (t, y),
+            df/dy a (D, D) matrix; None: forward mode, column by column. The engine passes
+            one that uses the network's structure
+            (:func:`armsync.engine.jacobian.closed_loop_linearisation`).
+    """
+
+    linearisation: Callable | None = eqx.field(default=None, static=True)
 
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = HeldHermiteInterpolation.from_k
@@ -181,10 +190,18 @@ class AbstractRosenbrock(diffrax.AbstractAdaptiveSolver):
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
+    def linearise(self, terms, t, y, args):
+        """(f, df/dt, df/dy) at (t, y): :attr:`linearisation`, or forward mode."""
+        if self.linearisation is None:
+            f0, f_t = _time_derivative(terms, t, y, args)
+            return f0, f_t, _jacobian(terms, t, y, args)
+        return self.linearisation(terms, t, y, args)
+
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del made_jump
-        jac = _jacobian(terms, t0, y0, args)
-        y1, y_error, dense_info = _rosenbrock_step(self.tableau, terms, t0, t1, y0, args, jac)
+        f0, f_t, jac = self.linearise(terms, t0, y0, args)
+        y1, y_error, dense_info = _rosenbrock_step(self.tableau, terms, t0, t1, y0, args, jac,
+                                                   f0, f_t)
         return y1, y_error, dense_info, solver_state, diffrax.RESULTS.successful
 
 
@@ -211,16 +228,16 @@ class AbstractRosenbrockW(AbstractRosenbrock):
 
     def init(self, terms, t0, t1, y0, args):
         super().init(terms, t0, t1, y0, args)
-        return _jacobian(terms, t0, y0, args), jnp.zeros((), jnp.int32)
+        return self.linearise(terms, t0, y0, args)[2], jnp.zeros((), jnp.int32)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         jac, age = solver_state
         tab = self.tableau
 
         def fresh():
-            new = _jacobian(terms, t0, y0, args)
+            f0, f_t, new = self.linearise(terms, t0, y0, args)
             return (new, jnp.zeros((), jnp.int32),
-                    *_rosenbrock_step(tab, terms, t0, t1, y0, args, new))
+                    *_rosenbrock_step(tab, terms, t0, t1, y0, args, new, f0, f_t))
 
         def reuse():
             out = _rosenbrock_step(tab, terms, t0, t1, y0, args, jac)
@@ -241,17 +258,23 @@ def _jacobian(terms, t, y, args):
     return jax.jacfwd(lambda yy: terms.vf(t, yy, args))(y)
 
 
-def _rosenbrock_step(tab: RosenbrockTableau, terms, t0, t1, y0, args, jac):
-    """One step of the module docstring's scheme with the matrix ``jac`` for J; returns
-    (y1, error estimate, dense-output information)."""
+def _time_derivative(terms, t, y, args):
+    """(f, df/dt) at (t, y) in one forward-mode pass in t."""
+    return jax.jvp(lambda tt: terms.vf(tt, y, args), (t,), (jnp.ones_like(t),))
+
+
+def _rosenbrock_step(tab: RosenbrockTableau, terms, t0, t1, y0, args, jac, f0=None, f_t=None):
+    """One step of the module docstring's scheme with the matrix ``jac`` for J, and
+    f(t0, y0), df/dt(t0, y0) (computed when not given); returns (y1, error estimate,
+    dense-output information)."""
     dtype = y0.dtype
     h = terms.contr(t0, t1)
 
     def field(t, y):
         return terms.vf(t, y, args)
 
-    # f(t0, y0) and df/dt together (one forward-mode pass in t).
-    f0, f_t = jax.jvp(lambda t: field(t, y0), (t0,), (jnp.ones_like(t0),))
+    if f0 is None:
+        f0, f_t = _time_derivative(terms, t0, y0, args)
     w = jnp.eye(y0.shape[0], dtype=dtype) / (h * tab.gamma) - jac
     lu = jsl.lu_factor(w)
     a = jnp.asarray(tab.a, dtype)

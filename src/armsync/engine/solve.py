@@ -32,7 +32,8 @@ from armsync.engine.closed_loop import (Problem, Segment, desired_derivatives, f
 from armsync.engine.guard import PassageLog, StepGuard
 from armsync.engine.layout import law_state_of
 from armsync.engine.options import SOLVERS, Limits, Setup
-from armsync.engine.rosenbrock import AbstractRosenbrockW
+from armsync.engine.jacobian import closed_loop_linearisation
+from armsync.engine.rosenbrock import AbstractRosenbrock, AbstractRosenbrockW
 from armsync.engine.progress import meter
 from armsync.engine.watch import Margins, margins, stop_value
 from armsync.schedules import work_indicator
@@ -154,6 +155,8 @@ def compiled_solver(setup: Setup, save: str = "trajectory", window: int = 1,
     times, their log entries)).
     """
     solver = SOLVERS[setup.method]()
+    if isinstance(solver, AbstractRosenbrock):
+        solver = dataclasses.replace(solver, linearisation=closed_loop_linearisation)
     if isinstance(solver, AbstractRosenbrockW):
         solver = dataclasses.replace(solver, error_ratio=functools.partial(scaled_error,
                                                             norm=error_norm(setup.error_norm)))
