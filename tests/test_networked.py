@@ -29,10 +29,13 @@ LAM, C, K = 5.0, 6.0, 40.0
 T1 = 2.01
 
 
-def scenario_text(leader: str, neighbours: str = 'send = "continuous"', extra: str = "") -> str:
+def scenario_text(leader: str, neighbours: str = 'send = "continuous"', extra: str = "",
+                  dq0=None) -> str:
     edges = ", ".join(f"{{from = {a}, to = {b}}}" for a, b in EDGES)
-    agents = "\n".join(f'[[agents]]\nrobot = "{r}"\nq0 = {list(q)}\n'
-                       for r, q in zip(["a", "b", "a"], Q0.tolist(), strict=True))
+    dq0 = np.zeros_like(Q0) if dq0 is None else np.asarray(dq0)
+    agents = "\n".join(f'[[agents]]\nrobot = "{r}"\nq0 = {list(q)}\ndq0 = {list(dq)}\n'
+                       for r, q, dq in zip(["a", "b", "a"], Q0.tolist(), dq0.tolist(),
+                                           strict=True))
     return f"""
 name = "networked check"
 [robots.a]
@@ -66,7 +69,7 @@ t1 = {T1}
 """
 
 
-def reference(leader: Link, neighbours: Link = Link(), **options):
+def reference(leader: Link, neighbours: Link = Link(), dq0=None, **options):
     adjacency = np.zeros((3, 3))
     for a, b in EDGES:
         adjacency[b - 1, a - 1] = 1.0
@@ -75,14 +78,14 @@ def reference(leader: Link, neighbours: Link = Link(), **options):
                     xd=lambda t: np.array([1.7 + 0.2 * np.sin(2 * t), 0.9 + 0.2 * np.cos(3 * t)]),
                     dxd=lambda t: np.array([0.4 * np.cos(2 * t), -0.6 * np.sin(3 * t)]),
                     leader=leader, neighbours=neighbours, **options)
-    return ref.run(Q0, np.zeros_like(Q0), 0.0, T1)
+    return ref.run(Q0, np.zeros_like(Q0) if dq0 is None else np.asarray(dq0), 0.0, T1)
 
 
 def compare(text: str, leader: Link, neighbours: Link = Link(), event_atol=EVENT_ATOL,
-            **options):
+            dq0=None, **options):
     result = run_scenario(load_scenario(tomllib.loads(text)))
     assert result.status.code == "ok", result.status.message
-    q_end, messages = reference(leader, neighbours, **options)
+    q_end, messages = reference(leader, neighbours, dq0=dq0, **options)
     log = result.communication
     names = [c.name for c in log.channels]
     ours = sorted((names[c], s, a) for c, s, a in zip(
@@ -142,3 +145,65 @@ def test_event_triggered_neighbour_messages():
                           'send = "event"\nthreshold = 0.05\nrelative = 0.05\n'
                           'min_interval = 0.005'),
             Link(), Link("event", threshold=0.05, relative=0.05, min_interval=0.005))
+
+
+SLOW_CROSSING_ATOL = 1e-8
+# Moving at t0: message 0 of every neighbour channel is s_j(t0) with these speeds.
+DQ0 = np.array([[0.0, 0.5], [0.3, -0.2], [-0.4, 0.1]])
+
+
+def test_event_triggered_neighbour_messages_from_moving_arms():
+    neighbours = 'send = "event"\nthreshold = 0.05\nmin_interval = 0.005'
+    # Later crossings here are slow (the held error creeps over the threshold): the same
+    # 1e-11 of state error moves them by up to 3.3e-9 s. A decade above EVENT_ATOL.
+    compare(scenario_text('send = "continuous"', neighbours, dq0=DQ0), Link(),
+            Link("event", threshold=0.05, min_interval=0.005), dq0=DQ0,
+            event_atol=SLOW_CROSSING_ATOL)
+
+
+def _two_arms(law: str, dq0_first) -> str:
+    channels = ("" if law != "networked" else
+                '[control.leader]\nsend = "continuous"\n'
+                '[control.neighbours]\nsend = "event"\nthreshold = 0.3\n')
+    return f"""
+name = "message zero"
+[robots.a]
+link_lengths = [1.5, 1.2]
+link_masses = [2.2, 1.8]
+com_distances = [0.6, 0.5]
+[[agents]]
+robot = "a"
+q0 = [-0.0905, 1.2416]
+dq0 = {list(dq0_first)}
+[[agents]]
+robot = "a"
+q0 = [0.0136, 1.5296]
+[graph]
+edges = [{{from = 1, to = 2}}]
+[desired]
+x = ["1.7 + 0.2*sin(2*t)", "0.9 + 0.2*cos(3*t)"]
+[control]
+law = "{law}"
+lambda = {LAM}
+c = {C}
+k = {K}
+pinned = [1]
+{'rest = "on"' if law == "networked" else ""}
+{channels}
+[simulation]
+t0 = 0.0
+t1 = 0.1
+"""
+
+
+def test_message_zero_is_s_at_t0_with_the_initial_speeds():
+    # Issue 27 item 3: message 0 was s_j(t0) with dq0 = 0, so agent 2's coupling at t0 was
+    # off by c dq0(agent 1) and a message went out at the first min_interval (1 ms).
+    dq0 = [0.0, 0.5]
+    held = run_scenario(load_scenario(tomllib.loads(_two_arms("networked", dq0))))
+    exact = run_scenario(load_scenario(tomllib.loads(_two_arms("continuous", dq0))))
+    assert held.status.code == exact.status.code == "ok"
+    # at t0 what agent 2 holds is the exact s_1: the same coupling as law (28)
+    np.testing.assert_allclose(held.coupling[0], exact.coupling[0], rtol=0, atol=1e-12)
+    sent = held.communication.messages["sent"]
+    assert len(sent) and sent.min() > 0.01

@@ -203,7 +203,7 @@ def simulate_batch(
         law_state = jnp.stack([initial_law_state(eqx.tree_at(
             lambda p: p.control, shared, _with(control, lawb, [jnp.asarray(v[r])
                                                                for v in lawb.values()])),
-            t0, q0b[r]) for r in range(b)])
+            t0, q0b[r], dq0b[r]) for r in range(b)])
     v0 = np.asarray(flatten((jnp.asarray(q0b), jnp.asarray(dq0b), jnp.zeros((b, n_agents))),
                             law_state))
     laws = (lawb, pb, sb, eb)

@@ -154,7 +154,7 @@ def simulate(
     problem = Problem(network=network, control=control, desired=desired, starts=starts,
                       ends=ends)
     v0 = flatten((jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents)),
-                 initial_law_state(problem, t0, q0))
+                 initial_law_state(problem, t0, q0, dq0))
     start = time.perf_counter()
     solver, choice = resolve_method(solver, problem, v0, t0, t1, seg_ends)
     choice_s = time.perf_counter() - start
@@ -236,14 +236,15 @@ def simulate(
     )
 
 
-def initial_law_state(problem: Problem, t0: float, q0) -> jnp.ndarray | None:
-    """The law's state at t0 (:meth:`armsync.control.base.AbstractLaw.initial_state`), or
-    None for a law without one. ``q0``: (N, n)."""
+def initial_law_state(problem: Problem, t0: float, q0, dq0) -> jnp.ndarray | None:
+    """The law's state at t0 (:meth:`armsync.control.base.AbstractLaw.initial_state`) from
+    the state at t0, or None for a law without one. ``q0``, ``dq0``: (N, n). Message 0 of a
+    neighbour channel is s_j(t0) of this state, with the joint speeds dq0."""
     network = problem.network
     if not problem.control.state_size(network):
         return None
     t = jnp.asarray(float(t0))
-    v = flatten((jnp.asarray(q0, dtype=float), jnp.zeros(jnp.shape(q0)),
+    v = flatten((jnp.asarray(q0, dtype=float), jnp.asarray(dq0, dtype=float),
                  jnp.zeros(network.n_agents)))
     work = jnp.asarray(work_indicator(t, problem.starts, problem.ends), float)
     return jnp.asarray(problem.control.initial_state(law_inputs(t, v, problem, work)),
