@@ -18,7 +18,6 @@ show the persistent compilation cache at work.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import subprocess
@@ -63,7 +62,7 @@ def case(name: str):
         sc = scenario_from_dict(raw, source_name=base.source).with_inverse("damped")
     else:
         raise SystemExit(f"unknown case {name}")
-    return dataclasses.replace(sc, t_span=(0.0, HORIZON))
+    return sc.replace({"simulation.t0": 0.0, "simulation.t1": HORIZON})
 
 
 def positions(problem, q):
@@ -145,9 +144,9 @@ def second_process() -> dict:
     with a persistent cache of their own, empty at the start (tolerances are values of the
     compiled program, so the runs above compiled this very program): the first compiles it
     and writes the cache, the second loads it."""
-    code = ("import dataclasses, json; from armsync.scenario import load_scenario, run_scenario;"
-            "sc = dataclasses.replace(load_scenario('paper-fig4').with_inverse('damped'),"
-            " t_span=(0.0, 10.0)); r = run_scenario(sc);"
+    code = ("import json; from armsync.scenario import load_scenario, run_scenario;"
+            "sc = load_scenario('paper-fig4').with_inverse('damped').replace("
+            "{'simulation.t0': 0.0, 'simulation.t1': 10.0}); r = run_scenario(sc);"
             "print(json.dumps(r.timings))")
     times = []
     env = dict(os.environ, ARMSYNC_JAX_CACHE=tempfile.mkdtemp(prefix="armsync-b1-fresh-"))

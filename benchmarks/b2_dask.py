@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import dataclasses
 import multiprocessing
 import os
 import platform
@@ -186,7 +185,7 @@ def main():
         raise SystemExit(f"--engines {args.engines!r}: expected some of {', '.join(ENGINES)}")
     sc = replace_solver(case("paper-continuous-all-pinned"), method="dopri8", rtol=args.rtol,
                         atol=args.rtol * 1e-2)
-    sc = dataclasses.replace(sc, save_dt=0.01)
+    sc = sc.replace({"output.save_dt": 0.01})
     varies = [parse_vary(VARY)]
     print(f"# B2 on Dask: {args.runs} runs of {sc.name} (all pinned, damped), 10 s, dopri8 "
           f"rtol {args.rtol:g}, {args.mode} chunks of <= {args.chunk_size}, {args.workers} "

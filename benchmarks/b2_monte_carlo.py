@@ -18,7 +18,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import shutil
 import sys
 import tempfile
@@ -60,7 +59,7 @@ def main():
     p.add_argument("--sample", type=int, default=6, help="runs checked against references")
     args = p.parse_args()
     sc = case("paper-continuous-all-pinned")
-    sc = dataclasses.replace(sc, save_dt=0.01)
+    sc = sc.replace({"output.save_dt": 0.01})
     varies = [parse_vary("agents.q0=uniform(-3.141592653589793, 3.141592653589793)")]
     plan = plan_sweep(sc, varies, runs=args.runs, seed=0)
     print(f"# B2: {args.runs} runs of {sc.name} (all pinned, damped), 10 s, {args.method}; "
@@ -72,7 +71,7 @@ def main():
     t_eval = np.asarray(save_times(*sc.t_span, sc.save_dt))
     refs = []
     for r in sample:
-        prob = bl.BaselineProblem.from_scenario(dataclasses.replace(sc, q0=var.q0[r]))
+        prob = bl.BaselineProblem.from_scenario(sc.replace({"agents.q0": var.q0[r]}))
         x13, x12 = (np.stack([prob.positions(q) for q in
                               bl.simulate_baseline(prob, t_eval, rtol=rt, atol=rt * 1e-2)[1]])
                     for rt in (1e-13, 1e-12))

@@ -21,7 +21,6 @@ The ratio is the cheapest baseline over the cheapest armsync run at <= TARGET_ER
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -37,7 +36,6 @@ from u1_urdf_single import baseline_checks  # noqa: E402
 from armsync.engine import save_times  # noqa: E402
 from armsync.scenario import load_scenario, run_scenario  # noqa: E402
 from armsync.scenario.run import replace_solver  # noqa: E402
-from armsync.schedules.always import AlwaysOn  # noqa: E402
 
 REPEATS = 3
 BASELINE_GRID = {"BDF": (1e-5, 1e-6, 1e-7), "Radau": (1e-5, 1e-6, 1e-7),
@@ -47,9 +45,9 @@ ARMSYNC_GRID = {"auto": (1e-5,), "ros34pw2": (1e-4, 1e-5, 1e-6), "rodas5p": (1e-
 
 def scenario(horizon: float):
     sc = load_scenario("panda-fig4")
-    return dataclasses.replace(sc, schedule=AlwaysOn(),
-                               t_span=(sc.t_span[0], sc.t_span[0] + horizon),
-                               settle_time=min(sc.settle_time, 0.5 * horizon))
+    return sc.replace({"schedule": {"kind": "always"},
+                       "simulation.t1": sc.t_span[0] + horizon,
+                       "output.settle_time": min(sc.settle_time, 0.5 * horizon)})
 
 
 def main():

@@ -13,7 +13,6 @@ leader's traffic. A run that stops (singular) counts as an infinite error.
 
 import argparse
 import copy
-import dataclasses
 import json
 import time
 import tomllib
@@ -62,7 +61,7 @@ def front(name, leader, parameter, values, q0s, t1):
         start = time.perf_counter()
         errors, traffic, ok = [], [], 0
         for q0 in q0s:
-            result = run_scenario(dataclasses.replace(scenario, q0=np.asarray(q0)))
+            result = run_scenario(scenario.replace({"agents.q0": np.asarray(q0)}))
             after = result.t >= SETTLE
             ok += result.status.ok
             errors.append(float(np.max(result.error[after])) if result.status.ok

@@ -33,7 +33,6 @@ labelled so.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
@@ -95,8 +94,8 @@ def machine_facts() -> dict:
 def scenario_on(horizon: float):
     """panda-fig4 on [t0, t0 + horizon] (the settling time, a metric's, kept inside it)."""
     sc = load_scenario(SCENARIO)
-    return dataclasses.replace(sc, t_span=(sc.t_span[0], sc.t_span[0] + horizon),
-                               settle_time=min(sc.settle_time, 0.5 * horizon))
+    return sc.replace({"simulation.t1": sc.t_span[0] + horizon,
+                       "output.settle_time": min(sc.settle_time, 0.5 * horizon)})
 
 
 def cheapest(rows, engine, methods=None):

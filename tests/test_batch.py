@@ -34,7 +34,7 @@ def short(name, t1=0.3, inverse=None):
     sc = load_scenario(name)
     if inverse:
         sc = sc.with_inverse(inverse)
-    return dataclasses.replace(sc, t_span=(0.0, t1), settle_time=0.0)
+    return sc.replace({"simulation.t0": 0.0, "simulation.t1": t1, "output.settle_time": 0.0})
 
 
 def batch(sc, variation, **kw):
@@ -54,9 +54,8 @@ def test_members_equal_single_runs():
         variation, desired_params=np.tile(np.asarray(sc.desired.params), (3, 1))))
     for r in range(3):
         raw = dict(sc.raw)
-        single = dataclasses.replace(
-            sc, q0=q0[r],
-            control=dataclasses.replace(sc.control, k=k[r], lam=[37.0, 30.0, 25.0][r]))
+        single = sc.replace({"agents.q0": q0[r], "control.k": k[r],
+                             "control.lambda": [37.0, 30.0, 25.0][r]})
         ref = run_scenario(single)
         np.testing.assert_allclose(res.q[r], ref.q, atol=BATCH_VS_SINGLE_ATOL)
         assert res.status[r].code == ref.status.code == "ok"
@@ -87,9 +86,9 @@ def test_one_singular_member_does_not_spoil_the_others():
     assert np.isnan(res.q[1][-1]).all() and np.isfinite(res.q[0]).all()
     ok = run_scenario(sc)
     np.testing.assert_allclose(res.q[0], ok.q, atol=BATCH_VS_SINGLE_ATOL)
-    from armsync.schedules import Explicit
 
-    alone = run_scenario(dataclasses.replace(sc, schedule=Explicit([[0.0, 1.1], [1.15, 1.8]])))
+    alone = run_scenario(sc.replace({"schedule": {"kind": "explicit",
+                                                "work": [[0.0, 1.1], [1.15, 1.8]]}}))
     assert alone.status.code == "singular" and alone.status.agent == 6
     assert res.t_end[1] == pytest.approx(alone.status.t, abs=1e-9)
 
@@ -202,9 +201,9 @@ def test_error_norm_from_toml_reaches_the_solver():
 
     s2 = scenario_from_dict(raw)
     assert s2.solver.error_norm == "max"
-    short_ = dataclasses.replace(s2.with_inverse("damped"), t_span=(0.0, 0.2), settle_time=0.0)
-    rms = run_scenario(dataclasses.replace(short_, solver=dataclasses.replace(
-        short_.solver, error_norm="rms")))
+    short_ = s2.with_inverse("damped").replace({"simulation.t0": 0.0, "simulation.t1": 0.2,
+                                                "output.settle_time": 0.0})
+    rms = run_scenario(short_.replace({"solver.error_norm": "rms"}))
     mx = run_scenario(short_)
     # the max norm is the stricter one: at least as many steps
     assert mx.stats["num_steps"] >= rms.stats["num_steps"]

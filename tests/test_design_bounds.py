@@ -3,7 +3,6 @@ armsync.design.run_bounds against independent NumPy computations written here fr
 paper's Section 5 formulas (theta_1..3 form of M and C, h, J), dense grids and samples,
 finite differences, and a short simulated run."""
 
-import dataclasses
 import json
 import types
 
@@ -404,7 +403,8 @@ def test_delta_from_result_on_hand_built_states():
 @pytest.fixture(scope="module")
 def short_run():
     scenario = load_scenario("paper-continuous")
-    scenario = dataclasses.replace(scenario, t_span=(0.0, 0.2))
+    scenario = scenario.replace({"simulation.t0": 0.0, "simulation.t1": 0.2,
+                                 "output.settle_time": 0.1})
     return scenario, run_scenario(scenario)
 
 

@@ -325,14 +325,13 @@ def test_cli_design_refuses_synthesis_for_the_observer(observer_file, tmp_path, 
 def test_a_run_of_the_observer_law_is_within_its_bound(observer_file):
     """The engine's observer law (event-triggered neighbours, exact leader model) against
     the bound plus the transient from the initial estimates, on a 1 s run."""
-    import dataclasses
 
     from armsync.design.observer_run import (initial_estimate_error,
                                              measured_estimation_error)
     from armsync.scenario import load_scenario, run_scenario
 
     sc = load_scenario(str(observer_file))
-    sc = dataclasses.replace(sc, t_span=(0.0, 1.0))
+    sc = sc.replace({"simulation.t0": 0.0, "simulation.t1": 1.0, "output.settle_time": 0.5})
     a = observer_analysis_of(sc)
     result = run_scenario(sc)
     assert result.status.ok

@@ -3,7 +3,6 @@ tuning). The solve runs plain while loops (diffrax ``ForwardMode``, ``scan_kind=
 which support forward mode: jax.jvp with respect to a gain, checked against a central
 difference of two solves."""
 
-import dataclasses
 
 import equinox as eqx
 import jax
@@ -31,7 +30,9 @@ def test_jvp_in_the_coupling_gain_matches_a_central_difference(monkeypatch):
 
     monkeypatch.setattr(sim, "compile_once", capture)
     sc = load_scenario("paper-continuous").with_inverse("damped")
-    sc = replace_solver(dataclasses.replace(sc, t_span=(0.0, 1.0)), rtol=1e-10, atol=1e-12)
+    sc = replace_solver(sc.replace({"simulation.t0": 0.0, "simulation.t1": 1.0,
+                                    "output.settle_time": 0.5}), rtol=1e-10,
+                        atol=1e-12)
     run_scenario(sc)
     solve, (problem, v0, ts, segment_ends, limits) = captured["solve"], captured["args"]
 

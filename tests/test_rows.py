@@ -133,14 +133,13 @@ def test_compiled_field_computes_sin_cos_once():
 def test_implicit_solver_differentiates_the_field():
     """Kvaerno5 linearises the field (jacfwd through the stored values and the in-place
     writes); over 0.2 s of paper-fig4 it agrees with the default explicit solve."""
-    import dataclasses
 
     from armsync.scenario import load_scenario, run_scenario
 
     sc = load_scenario("paper-fig4").with_inverse("damped")
-    sc = dataclasses.replace(sc, t_span=(0.0, 0.2))
-    implicit = run_scenario(dataclasses.replace(
-        sc, solver=dataclasses.replace(sc.solver, method="kvaerno5", rtol=1e-8, atol=1e-10)))
+    sc = sc.replace({"simulation.t1": 0.2, "output.settle_time": 0.1})
+    implicit = run_scenario(sc.replace({"solver.method": "kvaerno5", "solver.rtol": 1e-8,
+                                        "solver.atol": 1e-10}))
     explicit = run_scenario(sc)
     assert implicit.status.code == explicit.status.code == "ok"
     # Kvaerno5 at rtol 1e-8 against Dopri8 at 1e-11: 5e-11 rad measured over 0.3 s.

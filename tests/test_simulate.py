@@ -1,7 +1,6 @@
 """The closed loop against an independent implementation, invariants and failure handling."""
 
 import copy
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -305,9 +304,9 @@ def test_metrics_only_run_gives_the_metrics_of_the_full_run(name, inverse):
 
     scenario = load_scenario(name).with_inverse(inverse)
     if inverse == "damped":
-        scenario = dataclasses.replace(scenario, t_span=(0.0, 3.0), settle_time=1.5)
+        scenario = scenario.replace({"simulation.t1": 3.0, "output.settle_time": 1.5})
     full = run_scenario(scenario)
-    reduced = run_scenario(dataclasses.replace(scenario, save="metrics"))
+    reduced = run_scenario(scenario.replace({"output.save": "metrics"}))
     assert reduced.q is None and reduced.x is None and not reduced.has_trajectory
     np.testing.assert_array_equal(reduced.t, full.t)
     np.testing.assert_allclose(reduced.error, full.error, rtol=0, atol=1e-13)
@@ -329,8 +328,8 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
     and the reused executable computes with the new run's values (gain and start), as a
     solve compiled afresh does."""
     clear_compiled()
-    base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
-                               t_span=(0.0, 0.5))
+    base = load_scenario("paper-fig4").with_inverse("damped").replace(
+        {"simulation.t1": 0.5, "output.settle_time": 0.0})
     first = run_scenario(base)
     raw = copy.deepcopy(base.raw)
     raw["control"]["k"] = 200.0
@@ -351,10 +350,10 @@ def test_a_second_run_of_the_same_shape_reuses_the_compiled_solve_with_its_own_v
 
 def test_a_run_of_another_shape_compiles_anew():
     clear_compiled()  # earlier tests may have compiled these shapes
-    base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
-                               t_span=(0.0, 0.2))
+    base = load_scenario("paper-fig4").with_inverse("damped").replace(
+        {"simulation.t1": 0.2, "output.settle_time": 0.0})
     run_scenario(base)
-    longer = run_scenario(dataclasses.replace(base, t_span=(0.0, 0.3)))  # more saved instants
+    longer = run_scenario(base.replace({"simulation.t1": 0.3}))  # more saved instants
     assert longer.timings["compile_reused"] is False
 
 
@@ -363,8 +362,8 @@ def test_other_tolerances_and_limits_reuse_the_compiled_solve():
     (a sweep over them compiles once); only the solver, the error norm and whether the watch
     is on shape it. The reused program computes as one compiled afresh."""
     clear_compiled()
-    base = dataclasses.replace(load_scenario("paper-fig4").with_inverse("damped"),
-                               t_span=(0.0, 0.3), settle_time=0.0)
+    base = load_scenario("paper-fig4").with_inverse("damped").replace(
+        {"simulation.t1": 0.3, "output.settle_time": 0.0})
     run_scenario(base)
     other = replace_solver(base, rtol=1e-9, atol=1e-11, speed_limit=50.0, max_steps=10_000,
                            dt_min=1e-11, desired_limit=1e5)

@@ -150,8 +150,6 @@ def test_a_named_method_is_run_as_named():
 
 @pytest.mark.slow  # 27 s on 2 cores: the vmapped Rodas5P program compiles slowly
 def test_stiff_batch_equals_its_runs():
-    import dataclasses
-
     from armsync.engine.batch import Variation, simulate_batch
     from armsync.scenario.schema import build_control, build_network
     sc = replace_solver(stiff_paper(t1=0.05), method="rodas5p", rtol=1e-8, atol=1e-10)
@@ -161,7 +159,7 @@ def test_stiff_batch_equals_its_runs():
                            solver=sc.solver, save_dt=sc.save_dt)
     assert batch.solver["method"] == "rodas5p"
     for r in range(2):
-        alone = run_scenario(dataclasses.replace(sc, q0=q0[r]))
+        alone = run_scenario(sc.replace({"agents.q0": q0[r]}))
         # one program for both members: their steps differ, so agree to the tolerance
         np.testing.assert_allclose(batch.q[r, -1], alone.q[-1], atol=1e-6)
 

@@ -1,7 +1,6 @@
 """Bad but finite inputs stop at once, with the status and agent of the documented rule
 (armsync.engine.status), in single runs and in batches."""
 
-import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
@@ -98,8 +97,7 @@ def test_batch_members_stop_by_the_single_run_rule():
                          sc.t_span, Variation(c=np.array([8.0, 0.0])), q0=sc.q0, dq0=sc.dq0,
                          solver=sc.solver, save_dt=sc.save_dt)
     for r, c in enumerate((8.0, 0.0)):
-        alone = run_scenario(dataclasses.replace(
-            sc, control=dataclasses.replace(sc.control, c=c)))
+        alone = run_scenario(sc.replace({"control.c": c}))
         assert res.status[r].code == alone.status.code == "singular"
         assert res.status[r].agent == alone.status.agent
         assert res.status[r].t == pytest.approx(alone.status.t, abs=1e-9)

@@ -3,7 +3,6 @@ control.leader.NAME=SPEC`` / ``control.neighbours.NAME=SPEC`` reach the law's ch
 row carries the run's traffic, a member equals its single run, and bad input is refused
 before anything is compiled, naming the ``--vary`` argument."""
 
-import dataclasses
 import tomllib
 
 import numpy as np
@@ -69,7 +68,7 @@ def test_a_member_equals_its_single_run(sweep):
         single = scenario(threshold=row["control.leader.threshold"])
         q0 = np.array([[row[f"agents[{i}].q0[{j}]"] for j in (1, 2)] for i in (1, 2, 3)])
         assert not np.array_equal(q0, single.q0)  # perturbed
-        result = run_scenario(dataclasses.replace(single, q0=q0))
+        result = run_scenario(single.replace({"agents.q0": q0}))
         assert result.status.code == row["status"] == "ok"
         lead = result.communication.summary()["leader"]
         assert row["leader_sent"] == lead["sent"]

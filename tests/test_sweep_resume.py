@@ -3,7 +3,6 @@ against its record in sweep.json (rows, schema, size, sha256) and a bad one is r
 line saying why; a folder holding another sweep is refused naming what differs; the rate
 counts this call's work only; the end summary."""
 
-import dataclasses
 import json
 
 import numpy as np
@@ -23,7 +22,7 @@ TIMING = ["compile_s", "chunk_run_s"]
 
 def scenario(t1=0.1):
     sc = load_scenario("paper-fig4").with_inverse("damped")
-    return dataclasses.replace(sc, t_span=(0.0, t1), settle_time=0.0)
+    return sc.replace({"simulation.t0": 0.0, "simulation.t1": t1, "output.settle_time": 0.0})
 
 
 def sweep(out, *, runs=RUNS, seed=0, sc=None, varies=VARIES, **kw):

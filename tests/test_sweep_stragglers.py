@@ -3,7 +3,6 @@ its chunk's others spends the first pass's budget, is re-queued alone with the f
 and ends ``max_steps`` there, while its chunk's other members finish ``ok``; and the chunk
 layout that gives every worker work."""
 
-import dataclasses
 
 import pandas as pd
 import pytest
@@ -23,7 +22,7 @@ FULL_BUDGET = 3000
 
 def scenario():
     sc = load_scenario("paper-fig4").with_inverse("damped")
-    return dataclasses.replace(sc, t_span=(0.0, 0.1), settle_time=0.0)
+    return sc.replace({"simulation.t0": 0.0, "simulation.t1": 0.1, "output.settle_time": 0.0})
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,6 @@ inputs stop at once with the right status and agent (docs/scenarios.md, "When a 
 stops")."""
 
 import copy
-import dataclasses
 
 import jax
 import numpy as np
@@ -156,12 +155,13 @@ def test_a_pole_stepped_over_within_one_step_is_caught():
 
 
 def test_an_isolated_unpinned_agent_passes_det_zero_in_work_time():
-    sc = two_arms()
-    sc = dataclasses.replace(sc, control=dataclasses.replace(
-        sc.control, pinned=np.array([False, False]), k=np.zeros(2)))
+    # Agent 1 (pinned: its J^-1 is in use and watched) starts at rest away from det J = 0
+    # and stays there under its negligible gains; agent 2, unpinned and without edges,
+    # coasts through det J = 0 unwatched.
+    sc = two_arms().replace({"agents[1].dq0": [0.0, 0.0]})
     run = run_scenario(sc)
     assert run.status.code == "ok", run.status.message
-    assert {p["agent"] for p in run.passages} == {1, 2}
+    assert {p["agent"] for p in run.passages} == {2}
     assert all(p["work"] and not p["inverse_in_use"] for p in run.passages)
     net, ref = watched_reference(sc)
     for p, (t_ref, agent, before) in zip(run.passages, ref["passages"]):

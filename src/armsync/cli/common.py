@@ -254,3 +254,34 @@ def watch_for_stuck_signals(grace_s: float = SIGNAL_GRACE_S) -> Iterator[None]:
         writer.close()  # wakes the thread: recv returns b""
         thread.join()
         reader.close()
+
+
+SET_HELP = ("set one key of the scenario, validated as the file is: PATH=VALUE with a dotted "
+            "TOML path and a TOML value, e.g. control.c=20, solver.rtol=1e-8, "
+            "agents[2].q0=[0.1,1.2], control.inverse=damped; repeatable; saved with the run")
+
+
+def add_set_argument(parser) -> None:
+    """``--set PATH=VALUE`` (repeatable): :func:`load_with_overrides` applies them."""
+    parser.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                        dest="set_values", help=SET_HELP)
+
+
+def load_with_overrides(args, **changes):
+    """The scenario ``args.scenario`` with every ``--set`` and the named ``changes``
+    (dotted paths; None values skipped: a flag not given) applied through
+    :meth:`armsync.scenario.schema.Scenario.replace`, so that what runs is what is saved."""
+    from armsync.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    edits = overrides_of(args, **changes)
+    return scenario.replace(edits) if edits else scenario
+
+
+def overrides_of(args, **changes) -> dict:
+    """The dotted-path changes of ``--set`` and of the named ``changes`` (None skipped)."""
+    from armsync.scenario.overrides import parse_assignment
+
+    edits = dict(parse_assignment(text) for text in getattr(args, "set_values", []) or [])
+    edits.update({path: value for path, value in changes.items() if value is not None})
+    return edits

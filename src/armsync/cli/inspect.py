@@ -7,8 +7,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from armsync.cli.common import (EXIT_OK, add_command, check_out, positive_integer,
-                                positive_number)
+from armsync.cli.common import (EXIT_OK, add_command, add_set_argument, check_out,
+                                load_with_overrides, positive_integer, positive_number)
 from armsync.errors import ArmsyncError
 
 FORMATS = ("png", "pdf", "svg")
@@ -26,6 +26,7 @@ armsync show paper-fig4
 armsync show paper-fig4 --json
 armsync show net-event --toml > mine.toml          # any scenario, as a file to edit""")
     show.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
+    add_set_argument(show)
     kind = show.add_mutually_exclusive_group()
     kind.add_argument("--json", action="store_true", help="print JSON instead of text")
     kind.add_argument("--toml", action="store_true",
@@ -177,9 +178,8 @@ def _cmd_show(args) -> int:
     import numpy as np
 
     from armsync.control import LAW_KINDS
-    from armsync.scenario import load_scenario
 
-    s = load_scenario(args.scenario)
+    s = load_with_overrides(args)
     if args.toml:
         from armsync.scenario.edit import export_toml
 

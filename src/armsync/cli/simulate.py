@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import shutil
 import sys
 from pathlib import Path
 
-from armsync.cli.common import (EXIT_OK, EXIT_RUN_STOPPED, add_command, byte_size, check_out,
-                                finite_number, positive_number, raise_if_signalled)
+from armsync.cli.common import (EXIT_OK, EXIT_RUN_STOPPED, add_command, add_set_argument,
+                                byte_size, check_out, finite_number, load_with_overrides,
+                                overrides_of, positive_number, raise_if_signalled)
 from armsync.errors import ArmsyncError
 
 VARY_HELP = ("what to vary: a list (1,2,3), linspace(A,B,N), range(A,B,STEP), uniform(A,B), "
@@ -44,6 +44,7 @@ armsync run paper-continuous --out out/big --save metrics""")
                      help="override output.save: metrics keeps only the per-agent error, "
                           "|det J| and effort (for large networks)")
     run.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
+    add_set_argument(run)
     run.add_argument("--settle-time", type=float, help="override output.settle_time (T0) [s]")
     run.add_argument("--progress", action="store_true",
                      help="show a progress bar (default: only for long runs)")
@@ -71,6 +72,7 @@ armsync report out/paper --out out/paper/report.html""")
 armsync design paper-fig4
 armsync design paper-fig5 --synthesize k --c-max 1000 --k-max 5000 --out out/d5""")
     des.add_argument("scenario", help="TOML file or built-in name (see `armsync list`)")
+    add_set_argument(des)
     des.add_argument("--eps", type=float, help="the theorem's eps (default: design.eps or 10)")
     des.add_argument("--synthesize", choices=("c", "k", "mix"),
                      help="find the least-cost gains for the scenario's pinned set: minimise "
@@ -122,6 +124,7 @@ armsync report out/mc --out out/mc/report.html""")
                      help="vmap: each run its own steps (default); stack: one block-diagonal "
                           "system")
     bat.add_argument("--inverse", choices=("exact", "damped"), help="override control.inverse")
+    add_set_argument(bat)
     bat.add_argument("--out", required=True, help="output folder (resumes if interrupted)")
     bat.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -169,21 +172,25 @@ def _cmd_run(args) -> int:
     from armsync.scenario import load_scenario, run_scenario
 
     out = check_out(args.out, replaces=True)
+    edits = overrides_of(args, **{"control.inverse": args.inverse, "output.save": args.save,
+                                  "output.settle_time": args.settle_time})
     scenario = load_scenario(args.scenario)
-    if args.inverse:
-        scenario = scenario.with_inverse(args.inverse)
-    if args.save:
-        scenario = dataclasses.replace(scenario, save=args.save)
+    if args.settle_time is not None:  # named as the flag; saved as output.settle_time
+        t0 = edits.get("simulation.t0", scenario.t_span[0])
+        t1 = edits.get("simulation.t1", scenario.t_span[1])
+        if all(isinstance(t, (int, float)) for t in (t0, t1)) \
+                and not t0 <= args.settle_time <= t1:
+            raise ArmsyncError(f"--settle-time {args.settle_time:g}: expected a time in "
+                               f"[{t0:g}, {t1:g}]")
+    scenario = scenario.replace(edits) if edits else scenario
     if scenario.save == "metrics":
         for flag, given in (("--csv", args.csv or scenario.csv), ("--wide-csv", args.wide_csv),
                             ("--mat", args.mat), ("--figures", args.figures)):
             if given:
                 raise ArmsyncError(f"{flag} needs the trajectory; this run saves metrics only "
                                    "(--save metrics or output.save)")
-    settle = scenario.settle_time if args.settle_time is None else args.settle_time
+    settle = scenario.settle_time
     t0, t1 = scenario.t_span
-    if not t0 <= settle <= t1:
-        raise ArmsyncError(f"--settle-time {settle:g}: expected a time in [{t0:g}, {t1:g}]")
     size = _check_output_size(scenario, args.max_output_size)
     _check_free_space(out, estimate_folder_bytes(
         size, csv=args.csv or scenario.csv, wide_csv=args.wide_csv, mat=args.mat,
@@ -342,9 +349,8 @@ def _cmd_design(args) -> int:
         write_design,
     )
     from armsync.io import file_component
-    from armsync.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_with_overrides(args)
     # the name is user text: one safe component (armsync.io.file_component), never a path
     out = check_out(args.out or Path("out") / f"design-{file_component(scenario.name)}")
     report = design_scenario(
@@ -358,13 +364,10 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_batch(args) -> int:
-    from armsync.scenario import load_scenario
     from armsync.sweep import parse_vary, run_sweep
 
     check_out(args.out)
-    scenario = load_scenario(args.scenario)
-    if args.inverse:
-        scenario = scenario.with_inverse(args.inverse)
+    scenario = load_with_overrides(args, **{"control.inverse": args.inverse})
     if not args.vary:
         raise ArmsyncError("--vary: give at least one FIELD=SPEC")
     varies = [parse_vary(v) for v in args.vary]

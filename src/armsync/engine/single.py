@@ -26,11 +26,17 @@ from armsync.result import Result
 from armsync.schedules import Schedule, work_indicator
 
 
+# Relative slack of the save grid: (t1 - t0) / dt within this of an integer counts as that
+# integer, so that t1 - t0 computed in floating point (0.11 - 0.1 = 0.009999999999999995)
+# does not drop or refuse a grid point a person wrote exactly.
+SAVE_GRID_SLACK = 1e-9
+
+
 def save_times(t0: float, t1: float, dt: float) -> np.ndarray:
     """t0, t0 + dt, ..., t1 (t1 always included; the grid is not shifted by round-off)."""
-    n = int(np.floor((t1 - t0) / dt + 1e-9))
+    n = int(np.floor((t1 - t0) / dt + SAVE_GRID_SLACK))
     ts = t0 + dt * np.arange(n + 1)
-    if t1 - ts[-1] > 1e-9 * max(1.0, abs(t1)):
+    if t1 - ts[-1] > SAVE_GRID_SLACK * max(1.0, abs(t1)):
         ts = np.append(ts, t1)
     else:
         ts[-1] = t1

@@ -17,17 +17,18 @@ law has no trigger; Dopri8 otherwise.
 
 Why rtol >= 1e-7: at tight tolerances the explicit method's high order wins even where
 stability binds it. panda-fig4 (intermittent, its rtol 1e-9): Dopri8 38,002 steps, 20.7 s;
-Rodas5P 5,504 steps, 52.7 s. Six Pandas always on at rtol 1e-5: Rodas5P 6.4x faster
-than Dopri8 for 1 s (below).
+Rodas5P 5,504 steps, 52.7 s (both before the structured Jacobian of
+:mod:`armsync.engine.jacobian`). Six Pandas always on at rtol 1e-5 over 10 s: Rodas5P 0.64 s,
+Dopri8 at the scenario's rtol 1e-9 35.5 s (docs/solvers.md).
 
 Why 1 ms: that is the step Dopri8 takes for accuracy on the paper's cases at the default
 tolerance (paper-fig4: 880 steps over its 1.17 s), which have h_stab = 7 ms (rho = 731 1/s):
 below 1 ms the explicit step is set by stability, not by the motion. Six Pandas under
-law (28) have rho = 2.4e4 1/s, h_stab = 0.22 ms: Dopri8 took 6,148 steps and 3.5 s for 1 s
-where Rodas5P took 69 steps and 0.55 s for 5.5e-7 m (benchmarks/p1_stiff.py).
+law (28) have rho = 2.4e4 1/s, h_stab = 0.22 ms: over 10 s Dopri8 took 64,256 steps where
+Rodas5P took 360 for 5.5e-7 m (benchmarks/p1_stiff.py).
 
-Why Rodas5P: it was the cheapest stiff method at every tolerance measured there (1e-5 and
-1e-6: 0.55 and 1.07 s against ROS34PW2's 0.68 and 1.28 s), and its order 5 suits the
+Why Rodas5P: it was the cheapest stiff method at every tolerance measured there that
+reaches 1e-6 m (10 s, rtol 1e-5: 0.64 s against ROS34PW2's 1.15 s), and its order 5 suits the
 tight tolerances armsync's defaults ask for (rtol 1e-11), where an order-3 method's step
 count grows fastest.
 

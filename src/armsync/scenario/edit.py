@@ -60,8 +60,8 @@ def export_toml(scenario: Scenario) -> str:
     table (``raw``, with ``name`` set), which :func:`load_scenario` reads back to the same
     scenario (robot ``path`` entries are absolute already when it came from a file).
 
-    What is exported is the table the scenario was loaded from: a scenario changed with
-    ``dataclasses.replace`` after loading is exported as loaded."""
+    What is exported is the table the scenario holds, changes made with
+    :meth:`Scenario.replace` (``--set``) included."""
     raw = dict(scenario.raw)
     raw = {"name": scenario.name, **raw}  # a name taken from the file name is kept too
     header = (f"Scenario {scenario.name!r}, exported from {scenario.source} by armsync.\n"

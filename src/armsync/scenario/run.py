@@ -174,5 +174,9 @@ def label(scenario: Scenario) -> str:
 
 
 def replace_solver(scenario: Scenario, **changes) -> Scenario:
-    """The same scenario with some solver options changed."""
-    return dataclasses.replace(scenario, solver=dataclasses.replace(scenario.solver, **changes))
+    """The same scenario with some solver options changed (``[solver]`` keys, validated
+    again: :meth:`Scenario.replace`). ``singular_threshold=None`` turns the watch off (0);
+    ``dt0=None`` restores the starting-step estimate."""
+    if "singular_threshold" in changes and changes["singular_threshold"] is None:
+        changes["singular_threshold"] = 0.0
+    return scenario.replace({f"solver.{key}": value for key, value in changes.items()})

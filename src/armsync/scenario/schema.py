@@ -6,6 +6,7 @@ before anything is compiled: a scenario that loads can be simulated.
 
 from __future__ import annotations
 
+import contextvars
 import dataclasses
 import html
 import re
@@ -18,7 +19,7 @@ import numpy as np
 
 from armsync.control import LAW_KINDS, AbstractLaw
 from armsync.control.base import LawContext
-from armsync.control.pinning import INVERSES, SLIDING_FORMS, EdgeCoupling
+from armsync.control.pinning import INVERSES, EdgeCoupling
 from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
@@ -26,12 +27,12 @@ from armsync.robots import AbstractArm, robot_from_table, stack_arms
 from armsync.validate import FAILED, Problems, unknown_keys
 from armsync.schedules import Schedule
 from armsync.engine import SAVE_MODES, Network, SolverOptions, singular_start
-from armsync.engine.single import first_work_flag, segment_ends
+from armsync.engine.single import SAVE_GRID_SLACK, first_work_flag, segment_ends
 from armsync.scenario.sections import (DEFAULT_EPS, OUTPUT_KEYS, SIMULATION_KEYS, TOP_KEYS,
-                                       agent_count, control_fields, default_threshold,
-                                       design_fields, law_name, parse_agents, parse_desired,
-                                       parse_graph, parse_robots, parse_schedule, parse_solver,
-                                       raw_inverse, read_number, read_table)
+                                       agent_count, control_fields, design_fields, law_name,
+                                       parse_agents, parse_desired, parse_graph, parse_robots,
+                                       parse_schedule, parse_solver, raw_inverse, read_number,
+                                       read_table)
 # Read by other modules as schema.PRINTED_FIGURES (the figures DesignSpec.printed may hold).
 from armsync.scenario.sections import PRINTED_FIGURES as PRINTED_FIGURES
 
@@ -71,10 +72,22 @@ class DesignSpec:
     printed: dict = dataclasses.field(default_factory=dict)
 
 
+# Set while the validator assembles a Scenario: any other construction (dataclasses.replace
+# among them) would hold numbers nothing checked and a table that no longer says what runs.
+_VALIDATING: contextvars.ContextVar[bool] = contextvars.ContextVar("armsync_validating",
+                                                                   default=False)
+
+
 @dataclasses.dataclass(frozen=True)
 class Scenario:
     """A validated scenario. ``source`` is the file path or built-in name; ``raw`` the
-    parsed TOML, kept for provenance."""
+    parsed TOML: what runs, and what a result saves (``scenario_toml``).
+
+    Only the validator builds one (:func:`load_scenario`, :func:`scenario_from_dict`); change
+    one with :meth:`replace`, which edits ``raw`` and validates it again. Constructing one
+    otherwise, ``dataclasses.replace`` included, raises :class:`ScenarioError`: its fields
+    would hold numbers nothing checked, and ``raw`` would no longer say what was run.
+    """
 
     name: str
     description: str
@@ -96,9 +109,26 @@ class Scenario:
     design: DesignSpec = DesignSpec()
     save: str = "trajectory"
 
+    def __post_init__(self):
+        if not _VALIDATING.get():
+            raise ScenarioError(
+                "a Scenario is built by the validator: change one with "
+                "scenario.replace({'control.c': 20, ...}) (dotted TOML paths, validated "
+                "again), not dataclasses.replace or Scenario(...)")
+
     @property
     def n_agents(self) -> int:
         return len(self.arms)
+
+    def replace(self, changes: Mapping[str, object] | None = None, /, **named) -> Scenario:
+        """The scenario with the keys at dotted TOML paths set, validated again as a file is
+        (:mod:`armsync.scenario.overrides`): ``sc.replace({"control.c": 20,
+        "agents[2].q0": [0.1, 1.2]})`` or ``sc.replace(**{"solver.rtol": 1e-8})``. The
+        result's ``raw`` holds the change, so a saved run rebuilds to this scenario."""
+        from armsync.scenario.overrides import with_changes
+
+        raw = with_changes(self.raw, {**dict(changes or {}), **named})
+        return scenario_from_dict(raw, source_name=self.source)
 
     def _repr_html_(self) -> str:
         """A summary for notebooks (Jupyter calls this): see :func:`scenario_html`."""
@@ -114,20 +144,12 @@ class Scenario:
         """
         if inverse not in INVERSES:
             raise ScenarioError(f"control.inverse = {inverse!r}: expected one of {INVERSES}")
-        sliding = self.control.sliding if sliding is None else sliding
-        if sliding not in SLIDING_FORMS:
-            raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
-                                f"{SLIDING_FORMS}")
-        damping = self.control.damping if damping is None else float(damping)
-        solver = self.solver
-        if "singular_threshold" not in self.raw.get("solver", {}):
-            solver = dataclasses.replace(solver, singular_threshold=default_threshold(inverse))
-        return dataclasses.replace(
-            self,
-            control=dataclasses.replace(self.control, inverse=inverse, damping=damping,
-                                        sliding=sliding),
-            solver=solver,
-        )
+        changes: dict[str, object] = {"control.inverse": inverse}
+        if damping is not None:
+            changes["control.damping"] = float(damping)
+        if sliding is not None:
+            changes["control.sliding"] = sliding
+        return self.replace(changes)
 
 
 def scenario_html(scenario: Scenario) -> str:
@@ -252,12 +274,15 @@ def scenario_from_dict(data: Mapping, *, source_name: str = "<dict>") -> Scenari
     """Validate a parsed scenario. Raises one ScenarioError that lists every problem found
     (``errors``, one message each): each section is checked on its own, and a section that
     needs one that failed (the agents need the robots) is skipped, not reported twice."""
+    token = _VALIDATING.set(True)
     try:
         return _build(dict(data), source_name)
     except ScenarioError:
         raise
     except ArmsyncError as exc:  # errors of the lower layers already name their field
         raise ScenarioError(str(exc), errors=getattr(exc, "errors", None)) from exc
+    finally:
+        _VALIDATING.reset(token)
 
 
 # --- the assembly (each section parsed in armsync.scenario.sections) -------------------
@@ -341,7 +366,7 @@ def _output(data: dict, t_span: tuple[float, float] | None) -> dict:
     settle = None
     if t_span is not None:
         t0, t1 = t_span
-        if save_dt is not FAILED and save_dt > t1 - t0:
+        if save_dt is not FAILED and save_dt > (t1 - t0) * (1 + SAVE_GRID_SLACK):
             problems.add([f"output.save_dt = {save_dt:g}: longer than the horizon "
                           f"{t1 - t0:g} s"])
         settle = problems.attempt(read_number, out, "settle_time", "output",

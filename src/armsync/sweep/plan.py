@@ -183,23 +183,8 @@ def _agent(i, n, field):
 
 
 def effective_raw(scenario: Scenario) -> dict:
-    """The scenario's TOML table with the values it holds now (after ``with_inverse``, a new
-    t_span, solver options...), so worker processes rebuild exactly this scenario."""
-    raw = copy.deepcopy(scenario.raw)
-    ctl = scenario.control
-    control = dict(raw.get("control", {}))
-    control.pop("pin_count", None)
-    control.update({"law": ctl.law, "lambda": float(ctl.lam), "c": float(ctl.c),
-                    "pinned": [int(i) + 1 for i in np.flatnonzero(ctl.pinned)],
-                    "k": [float(v) for v in ctl.k], "inverse": ctl.inverse,
-                    "damping": float(ctl.damping), "sliding": ctl.sliding})
-    raw["control"] = control
-    raw["simulation"] = {"t0": float(scenario.t_span[0]), "t1": float(scenario.t_span[1])}
-    output = dict(raw.get("output", {}))
-    output.update(save_dt=float(scenario.save_dt), settle_time=float(scenario.settle_time))
-    raw["output"] = output
-    solver = {k: v for k, v in dataclasses.asdict(scenario.solver).items() if v is not None}
-    solver["singular_threshold"] = scenario.solver.singular_threshold or 0.0
-    raw["solver"] = solver
-    return raw
+    """The scenario's TOML table, from which worker processes rebuild exactly this
+    scenario: ``raw`` itself, since every change to a scenario goes through it
+    (:meth:`armsync.scenario.schema.Scenario.replace`)."""
+    return copy.deepcopy(scenario.raw)
 
