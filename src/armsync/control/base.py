@@ -98,6 +98,8 @@ class AbstractLaw(eqx.Module):
     # and only through the weighted sum of what i hears (sum_j a_ij s_j, taken from
     # what it hears is shifted by ``LawInputs.held`` when that is given): the stiff path then forms the Jacobian from
     # per-agent blocks and the edges (armsync.engine.jacobian) instead of column by column.
+    # Inherited like any ClassVar: a subclass that reads its neighbours otherwise (its own
+    # torques, a state) must set it to False again, or its stiff-path Jacobian is wrong.
     EDGE_COUPLED: ClassVar[bool] = False
 
     @abc.abstractmethod
