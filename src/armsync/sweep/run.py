@@ -160,6 +160,16 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
         raise ScenarioError(f"--chunk-size {chunk_size!r}: expected an integer >= 1")
     if workers is not None and not (is_integral(workers) and workers >= 1):
         raise ScenarioError(f"--workers {workers!r}: expected an integer >= 1")
+    if workers is not None and scheduler is None:
+        from armsync.sweep.dask_pool import usable_cores
+
+        cores = len(usable_cores() or range(os.cpu_count() or 1))
+    if workers is not None and scheduler is None and workers > cores:
+        raise ScenarioError(f"--workers {workers}: this process may use {cores} cores; "
+                            f"expected 1..{cores} (the local cluster runs one single-threaded "
+                            "worker process per core)")
+    if not (is_integral(seed) and 0 <= seed < 2**63):
+        raise ScenarioError(f"--seed {seed!r}: expected an integer in 0..2**63 - 1")
     for flag, value in (("--max-steps", max_steps), ("--first-pass-steps", first_pass_steps)):
         if value is not None and not (is_integral(value) and 1 <= value <= MAX_STEPS_LIMIT):
             raise ScenarioError(f"{flag} {value!r}: expected an integer in 1..{MAX_STEPS_LIMIT}")
