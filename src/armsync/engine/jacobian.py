@@ -23,7 +23,7 @@ effort's columns are zero (nothing reads E). The neighbours' s_j are held by
 :attr:`armsync.control.base.LawInputs.held`.
 
 Everything else (a law with a state, one that reads neighbours otherwise) gets the column
-by column Jacobian (:func:`dense_jacobian`). The two agree to rounding
+by column Jacobian (:func:`dense_linearisation`). The two agree to rounding
 (tests/test_stiff_path.py).
 """
 
