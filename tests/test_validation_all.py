@@ -120,3 +120,50 @@ def test_problems_collects_what_checks_raise():
     assert info.value.errors == ["x: bad", "y: bad", "z: bad"]
     assert str(info.value).splitlines()[0] == "3 errors in here:"
     Problems().raise_if_any(error=ScenarioError)  # nothing to report: no error
+
+
+# --- issue 27 item 7: every problem of [control] and its subtables in one round ----------
+def test_three_typos_in_control_and_its_leader_table_are_one_error(tmp_path):
+    """Three typos, two in [control] and one in [control.leader], took three rounds: the
+    common fields raised at their first problem and the law's subtables were checked only
+    once [control] was clean. Now one error lists the three (and nothing else)."""
+    from armsync.scenario.edit import export_toml
+
+    text = export_toml(load_scenario("net-event"))
+    for old, new in [("lambda = 80", "lamda = 80"), ('inverse = "exact"', 'inverse = "exakt"'),
+                     ('[control.leader]\nsend = "event"', '[control.leader]\nsend = "evnt"')]:
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    path = tmp_path / "typos.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    error = info.value
+    assert str(error).splitlines()[0] == f"3 errors in scenario {path}:"
+    starts = [e.split(" ")[0].rstrip(":") for e in error.errors]
+    assert starts == ["control.lamda", "control.inverse", "control.leader.send"], error.errors
+    assert "did you mean 'lambda'?" in error.errors[0]  # and no "control.lambda: missing"
+
+
+def test_every_subtable_of_control_is_checked_with_the_common_fields(fig4_raw):
+    """A bad common field (k < 0) does not hide the law's own keys: both banks' tables and
+    [control] rest are reported with it."""
+    raw = copy.deepcopy(load_scenario("net-event").raw)
+    raw["control"]["k"] = -1.0
+    raw["control"]["rest"] = "sometimes"
+    raw["control"]["leader"]["threshold"] = -1.0
+    raw["control"]["neighbours"]["min_interval"] = "fast"
+    error = errors_of(raw)
+    starts = sorted(e.split(" ")[0].rstrip(":") for e in error.errors)
+    assert starts == ["control.k", "control.leader.threshold", "control.neighbours.min_interval",
+                      "control.rest"], error.errors
+
+
+def test_the_observer_tables_are_reported_together():
+    raw = copy.deepcopy(load_scenario("obs-event").raw)
+    raw["control"]["observer"]["mu"] = -1.0
+    raw["control"]["leader"] = {"send": "bogus"}
+    raw["control"]["rate"] = 0
+    error = errors_of(raw)
+    starts = sorted(e.split(" ")[0].rstrip(":") for e in error.errors)
+    assert starts == ["control.leader.send", "control.observer.mu", "control.rate"], error.errors

@@ -63,8 +63,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from armsync.communication.predictors import PREDICTORS
-from armsync.errors import ScenarioError
-from armsync.validate import is_integral, no_unknown, real, time_value
+from armsync.errors import ArmsyncError, ScenarioError
+from armsync.validate import is_integral, no_unknown, real, time_value, unknown_keys
 
 RULES = ("continuous", "schedule", "periodic", "event", "random", "dynamic", "self")
 STREAMS = ("continuous", "schedule")
@@ -175,7 +175,16 @@ class Link(eqx.Module):
             table = {}
         if not isinstance(table, Mapping):
             raise ScenarioError(f"{field} = {table!r}: expected a table")
-        no_unknown(table, field, LINK_KEYS, error=ScenarioError)
+        unknown = unknown_keys(table, field, LINK_KEYS)
+        if unknown:  # report the other keys' first problem with them
+            known = {key: value for key, value in table.items() if key in LINK_KEYS}
+            try:
+                cls.from_table(known, field, n_receivers=n_receivers,
+                               receiver_names=receiver_names, predictors=predictors,
+                               t_span=t_span, rules=rules, derivative_bound=derivative_bound)
+            except ArmsyncError as exc:
+                unknown += exc.errors
+            raise ScenarioError.listing(unknown)
         rule = table.get("send", "continuous")
         if rule not in rules:
             raise ScenarioError(f"{field}.send = {rule!r}: expected one of {', '.join(rules)}")

@@ -42,7 +42,7 @@ from armsync.control.pinning import PinningControl
 from armsync.control.impulses import Impulses
 from armsync.control.sampling import Sampler, saturate
 from armsync.errors import ScenarioError
-from armsync.validate import real
+from armsync.validate import FAILED, Problems, real
 
 REST_MODES = ("off", "on")
 TABLE_KEYS = frozenset({"leader", "neighbours", "rest", "rate", "sampling", "torque_limit",
@@ -97,60 +97,67 @@ class NetworkedControl(PinningControl):
     def from_spec(cls, spec, options: Mapping, field: str = "control", context=None):
         if context is None:
             raise ScenarioError(f"{field}.law = 'networked' needs the scenario's network")
-        base = PinningControl.from_spec(spec, options, field, context)
+        # Each key and subtable is checked on its own: one error lists every problem.
+        problems = Problems()
+        base = problems.attempt(PinningControl.from_spec, spec, options, field, context)
         rest = options.get("rest", "off")
         if rest not in REST_MODES:
-            raise ScenarioError(f"{field}.rest = {rest!r}: expected one of "
-                                f"{', '.join(REST_MODES)}")
-        rate = real(options.get("rate", DEFAULT_RATE), f"{field}.rate", error=ScenarioError,
-                    gt=0)
+            problems.add([f"{field}.rest = {rest!r}: expected one of "
+                          f"{', '.join(REST_MODES)}"])
+        rate = problems.attempt(real, options.get("rate", DEFAULT_RATE), f"{field}.rate",
+                                error=ScenarioError, gt=0)
         coupling = context.coupling
         n, m, d = coupling.n_agents, context.task_dim, context.n_dof
-        lead = Link.from_table(
-            options.get("leader"), f"{field}.leader", n_receivers=n,
+        lead = problems.attempt(
+            Link.from_table, options.get("leader"), f"{field}.leader", n_receivers=n,
             receiver_names={(i + 1,): i for i in range(n)}, t_span=context.t_span,
             derivative_bound=lambda k: derivative_sup(context.desired, k, *context.t_span))
         edges = list(zip(np.asarray(coupling.senders).tolist(),
                          np.asarray(coupling.receivers).tolist(), strict=True))
-        hear = Link.from_table(options.get("neighbours"), f"{field}.neighbours",
-                               n_receivers=len(edges), predictors=("hold",),
-                               rules=tuple(r for r in RULES if r != "self"),
-                               receiver_names={(j + 1, i + 1): e
-                                               for e, (j, i) in enumerate(edges)},
-                               t_span=context.t_span)
+        hear = problems.attempt(
+            Link.from_table, options.get("neighbours"), f"{field}.neighbours",
+            n_receivers=len(edges), predictors=("hold",),
+            rules=tuple(r for r in RULES if r != "self"),
+            receiver_names={(j + 1, i + 1): e for e, (j, i) in enumerate(edges)},
+            t_span=context.t_span)
         exo = None
-        if lead.predictor == "model":
+        if lead is not FAILED and lead.predictor == "model":
             exo = context.desired
             if not hasattr(exo, "S"):
-                raise ScenarioError(f"{field}.leader.predictor = 'model' runs the leader's "
-                                    "exosystem: it needs [desired] kind = 'exosystem'")
+                problems.add([f"{field}.leader.predictor = 'model' runs the leader's "
+                              "exosystem: it needs [desired] kind = 'exosystem'"])
+        sampler = (problems.attempt(Sampler.from_table, options["sampling"],
+                                    f"{field}.sampling", t_span=context.t_span)
+                   if "sampling" in options else None)
+        limit = (problems.attempt(real, options["torque_limit"], f"{field}.torque_limit",
+                                  error=ScenarioError, gt=0)
+                 if "torque_limit" in options else None)
+        impulses = (problems.attempt(Impulses.from_table, options["impulses"],
+                                     f"{field}.impulses", t_span=context.t_span)
+                    if "impulses" in options else None)
+        continuous = options.get("continuous_torque", True)
+        if not isinstance(continuous, bool):
+            problems.add([f"{field}.continuous_torque = {continuous!r}: expected true or "
+                          "false"])
+        elif not continuous and impulses is None:
+            problems.add([f"{field}.continuous_torque = false leaves no control: add "
+                          f"[{field}.impulses]"])
+        model = None
+        if "model" in options:
+            if context.model_arms is None:
+                problems.add([f"{field}.model needs the scenario's robot tables"])
+            else:
+                model = problems.attempt(context.model_arms, options["model"],
+                                         f"{field}.model")
+        problems.raise_if_any(error=ScenarioError)
+        if limit is not None:
+            limit = jnp.asarray(limit)
         size = predictors.payload_size(lead.predictor, m, exo.state_dim if exo else 0)
         leader = Bank(link=lead, source=jnp.zeros(n, jnp.int32), n_senders=1, dim=m,
                       payload_size=size, S=None if exo is None else exo.S,
                       C=None if exo is None else exo.C)
         neighbours = Bank(link=hear, source=jnp.asarray(coupling.senders, jnp.int32),
                           n_senders=n, dim=d, payload_size=d)
-        sampler = (Sampler.from_table(options["sampling"], f"{field}.sampling",
-                                      t_span=context.t_span)
-                   if "sampling" in options else None)
-        limit = (jnp.asarray(real(options["torque_limit"], f"{field}.torque_limit",
-                                  error=ScenarioError, gt=0))
-                 if "torque_limit" in options else None)
-        impulses = (Impulses.from_table(options["impulses"], f"{field}.impulses",
-                                        t_span=context.t_span)
-                    if "impulses" in options else None)
-        continuous = options.get("continuous_torque", True)
-        if not isinstance(continuous, bool):
-            raise ScenarioError(f"{field}.continuous_torque = {continuous!r}: expected true "
-                                "or false")
-        if not continuous and impulses is None:
-            raise ScenarioError(f"{field}.continuous_torque = false leaves no control: add "
-                                f"[{field}.impulses]")
-        model = None
-        if "model" in options:
-            if context.model_arms is None:
-                raise ScenarioError(f"{field}.model needs the scenario's robot tables")
-            model = context.model_arms(options["model"], f"{field}.model")
         values = {f.name: getattr(base, f.name) for f in dataclasses.fields(PinningControl)}
         return cls(**values, leader=leader, neighbours=neighbours, rest=rest, rate=rate,
                    exosystem=exo, sampler=sampler, torque_limit=limit, impulses=impulses,

@@ -36,6 +36,7 @@ resolved on the horizon and fit in it at most ``MAX_INSTANTS`` times.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import ClassVar
 
 import equinox as eqx
@@ -52,7 +53,7 @@ from armsync.control.base import register_law
 from armsync.control.pinning import PinningControl
 from armsync.errors import ScenarioError
 from armsync.graph import Digraph
-from armsync.validate import MAX_INSTANTS, no_unknown, real, time_resolution, vector
+from armsync.validate import MAX_INSTANTS, Problems, no_unknown, real, time_resolution, vector
 
 OBSERVER_KEYS = frozenset({"mu", "leader_weight", "initial"})
 INITIAL_ESTIMATES = ("position", "zero", "leader")
@@ -143,9 +144,11 @@ class ObserverControl(PinningControl):
             raise ScenarioError(f"{field}.law = 'observer' estimates the leader's exosystem: "
                                 "it needs [desired] kind = 'exosystem' (write one with "
                                 "`armsync exosystem`)")
+        # Each key and subtable is checked on its own: one error lists every problem.
+        problems = Problems()
         if spec.c != 0:
-            raise ScenarioError(f"{field}.c = {spec.c:g}: the observer law couples the agents "
-                                "through their estimates of w, not through s_j; expected 0")
+            problems.add([f"{field}.c = {spec.c:g}: the observer law couples the agents "
+                          "through their estimates of w, not through s_j; expected 0"])
         coupling = context.coupling
         n = coupling.n_agents
         hearing = np.flatnonzero(np.asarray(spec.pinned))
@@ -154,56 +157,34 @@ class ObserverControl(PinningControl):
         unreached = graph.unreached_from(hearing)
         if unreached.size:
             who = ", ".join(str(i + 1) for i in unreached)
-            raise ScenarioError(
+            problems.add([
                 f"{field}.pinned = {[int(i) + 1 for i in hearing]}: agent"
                 f"{'s' if unreached.size > 1 else ''} {who} cannot learn the trajectory: no "
                 "agent with a leader channel reaches "
                 f"{'them' if unreached.size > 1 else 'it'} through the graph; give "
                 f"{'them' if unreached.size > 1 else 'it'} a leader channel (control.pinned) "
-                "or add edges from an agent that has one")
-        table = options.get("observer")
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{field}.observer: missing; the observer law needs "
-                                "[control.observer] with mu (the observer gain)")
-        where = f"{field}.observer"
-        no_unknown(table, where, OBSERVER_KEYS, error=ScenarioError)
-        if "mu" not in table:
-            raise ScenarioError(f"{where}.mu: missing; give the observer gain (> 0, 1/s)")
-        mu = real(table["mu"], f"{where}.mu", error=ScenarioError, gt=0)
-        weight = table.get("leader_weight", 1.0)
-        if isinstance(weight, list):
-            weight = vector(weight, f"{where}.leader_weight", n, error=ScenarioError,
-                            what="one weight per agent")
-        else:
-            weight = np.full(n, real(weight, f"{where}.leader_weight", error=ScenarioError,
-                                     gt=0))
-        for i in hearing:
-            if not weight[i] > 0:
-                raise ScenarioError(f"{where}.leader_weight[{i + 1}] = {weight[i]:g}: "
-                                    "expected > 0 (agent has a leader channel)")
-        b = np.where(np.asarray(spec.pinned), weight, 0.0)
-        check_observer_gain(mu, graph.laplacian() + np.diag(b), context.t_span, f"{where}.mu")
-        initial = table.get("initial", "position")
-        if initial not in INITIAL_ESTIMATES:
-            raise ScenarioError(f"{where}.initial = {initial!r}: expected one of "
-                                f"{', '.join(INITIAL_ESTIMATES)}")
-        rate = real(options.get("rate", DEFAULT_RATE), f"{field}.rate", error=ScenarioError,
-                    gt=0)
+                "or add edges from an agent that has one"])
+        observed = problems.attempt(_observer_table, options.get("observer"),
+                                    f"{field}.observer", spec, graph, hearing, context)
+        rate = problems.attempt(real, options.get("rate", DEFAULT_RATE), f"{field}.rate",
+                                error=ScenarioError, gt=0)
         k = exo.state_dim
         S, C = jnp.asarray(exo.S), jnp.asarray(exo.C)
-        lead = Link.from_table(
-            {"predictor": "model", **(options.get("leader") or {})}, f"{field}.leader",
+        lead = problems.attempt(
+            _model_link, options.get("leader"), f"{field}.leader",
             n_receivers=len(hearing), receiver_names={(int(i) + 1,): r
                                                       for r, i in enumerate(hearing)},
             t_span=context.t_span, rules=OBSERVER_RULES)
         edges = list(zip(np.asarray(coupling.senders).tolist(),
                          np.asarray(coupling.receivers).tolist(), strict=True))
-        hear = Link.from_table(
-            {"predictor": "model", **(options.get("neighbours") or {})},
-            f"{field}.neighbours", n_receivers=len(edges), predictors=NEIGHBOUR_PREDICTORS,
-            rules=OBSERVER_RULES, receiver_names={(j + 1, i + 1): e
+        hear = problems.attempt(
+            _model_link, options.get("neighbours"), f"{field}.neighbours",
+            n_receivers=len(edges), predictors=NEIGHBOUR_PREDICTORS, rules=OBSERVER_RULES, receiver_names={(j + 1, i + 1): e
                                                   for e, (j, i) in enumerate(edges)},
             t_span=context.t_span)
+        base = problems.attempt(PinningControl.from_spec, spec, options, field, context)
+        problems.raise_if_any(error=ScenarioError)
+        mu, b, initial = observed
         # Both banks carry estimates of w: the "position" a predictor extrapolates is w
         # itself (C = I), and the model runs S.
         eye = jnp.eye(k)
@@ -215,7 +196,6 @@ class ObserverControl(PinningControl):
                           n_senders=n, dim=k, payload_size=k,
                           S=S if hear.predictor == "model" else None,
                           C=eye if hear.predictor == "model" else None)
-        base = PinningControl.from_spec(spec, options, field, context)
         values = {f.name: getattr(base, f.name) for f in dataclasses.fields(PinningControl)}
         values["pinned"] = jnp.ones(n)  # every agent tracks its own estimate
         return cls(**values, leader=leader, neighbours=neighbours, S=S, C=C, exosystem=exo,
@@ -357,3 +337,40 @@ class ObserverControl(PinningControl):
         _, lead, hear = self.unpack_state(jnp.asarray(run.final_state))
         return banks_log((self.leader, self.neighbours), (lead, hear), channels, self.rate,
                          run)
+
+
+def _model_link(table, field: str, **kwargs) -> Link:
+    """A bank's link (:meth:`Link.from_table`), the predictor ``"model"`` unless given."""
+    if table is not None and not isinstance(table, Mapping):
+        raise ScenarioError(f"{field} = {table!r}: expected a table")
+    return Link.from_table({"predictor": "model", **(table or {})}, field, **kwargs)
+
+
+def _observer_table(table, where: str, spec, graph: Digraph, hearing, context):
+    """``[control.observer]`` checked: (mu, the leader weights b (N,), initial)."""
+    n = graph.n_agents
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: missing; the observer law needs "
+                            "[control.observer] with mu (the observer gain)")
+    no_unknown(table, where, OBSERVER_KEYS, error=ScenarioError)
+    if "mu" not in table:
+        raise ScenarioError(f"{where}.mu: missing; give the observer gain (> 0, 1/s)")
+    mu = real(table["mu"], f"{where}.mu", error=ScenarioError, gt=0)
+    weight = table.get("leader_weight", 1.0)
+    if isinstance(weight, list):
+        weight = vector(weight, f"{where}.leader_weight", n, error=ScenarioError,
+                        what="one weight per agent")
+    else:
+        weight = np.full(n, real(weight, f"{where}.leader_weight", error=ScenarioError,
+                                 gt=0))
+    for i in hearing:
+        if not weight[i] > 0:
+            raise ScenarioError(f"{where}.leader_weight[{i + 1}] = {weight[i]:g}: "
+                                "expected > 0 (agent has a leader channel)")
+    b = np.where(np.asarray(spec.pinned), weight, 0.0)
+    check_observer_gain(mu, graph.laplacian() + np.diag(b), context.t_span, f"{where}.mu")
+    initial = table.get("initial", "position")
+    if initial not in INITIAL_ESTIMATES:
+        raise ScenarioError(f"{where}.initial = {initial!r}: expected one of "
+                            f"{', '.join(INITIAL_ESTIMATES)}")
+    return mu, b, initial

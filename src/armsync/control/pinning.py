@@ -46,7 +46,7 @@ from armsync._fastmath import (gram_rows, materialize, solve_rows, solve_spd_row
 from armsync.communication.log import network_channels, streamed_log
 from armsync.control.base import LAW_KINDS, AbstractLaw, register_law
 from armsync.errors import ScenarioError, SimulationError
-from armsync.validate import real, vector
+from armsync.validate import Problems, real, vector
 
 INVERSES = ("exact", "damped")
 SLIDING_FORMS = ("error", "reference")
@@ -173,10 +173,12 @@ class PinningControl(AbstractLaw):
         if m >= n:
             raise ScenarioError(f"{field}.posture: the arms have {n} joints for a {m}-D task; "
                                 "a null-space posture term needs a redundant arm (m < n)")
-        posture = vector(options["posture"], f"{field}.posture", n, error=ScenarioError,
-                         what="one angle per joint")
-        gain = real(options["posture_gain"], f"{field}.posture_gain", error=ScenarioError,
-                    ge=0)
+        problems = Problems()  # both are reported
+        posture = problems.attempt(vector, options["posture"], f"{field}.posture", n,
+                                   error=ScenarioError, what="one angle per joint")
+        gain = problems.attempt(real, options["posture_gain"], f"{field}.posture_gain",
+                                error=ScenarioError, ge=0)
+        problems.raise_if_any(error=ScenarioError)
         return dataclasses.replace(law, posture=jnp.asarray(posture),
                                    posture_gain=jnp.asarray(gain))
 

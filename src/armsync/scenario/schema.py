@@ -28,8 +28,9 @@ from armsync.validate import FAILED, Problems, unknown_keys
 from armsync.schedules import Schedule
 from armsync.engine import SAVE_MODES, Network, SolverOptions, singular_start
 from armsync.engine.single import SAVE_GRID_SLACK, first_work_flag, segment_ends
+from armsync.scenario.control_table import control_draft
 from armsync.scenario.sections import (DEFAULT_EPS, OUTPUT_KEYS, SIMULATION_KEYS, TOP_KEYS,
-                                       agent_count, control_fields, design_fields, law_name,
+                                       agent_count, design_fields, law_name,
                                        parse_agents, parse_desired, parse_graph, parse_robots,
                                        parse_schedule, parse_solver, raw_inverse, read_number,
                                        read_table)
@@ -305,13 +306,17 @@ def _build(data: dict, source_name: str) -> Scenario:
     desired = FAILED if agents is FAILED else problems.attempt(parse_desired, data,
                                                                 agents[1][0])
     t_span = problems.attempt(_horizon, data)
-    fields = FAILED if graph is FAILED else problems.attempt(control_fields, data, graph)
-    control = FAILED if fields is FAILED else ControlSpec(**fields)
+    # [control] is checked whole: its common fields' problems, then (with stand-ins for
+    # the fields that failed) the law's own keys, so one error lists them all.
+    fields, failures = (None, []) if graph is FAILED else control_draft(data, graph)
+    problems.add(failures)
+    control = FAILED if fields is None or failures else ControlSpec(**fields)
     context = FAILED
-    if not _failed(agents, graph, desired, control, t_span):
+    if fields is not None and not _failed(agents, graph, desired, t_span):
         context = _context(agents[1], graph, desired, t_span, data.get("robots"), agents[0])
         # the law checks its own keys now, before anything is compiled
-        if problems.attempt(_law, control, context) is FAILED:
+        if problems.attempt(_law, ControlSpec(**fields), context) is FAILED \
+                or control is FAILED:
             context = FAILED
     law = law_name(data) if control is FAILED else control.law
     schedule = FAILED if law is None else problems.attempt(parse_schedule, data, law)
@@ -449,7 +454,7 @@ def _law(spec: ControlSpec, context: LawContext) -> AbstractLaw:
     try:  # the law validates its own keys; its messages name the field
         return LAW_KINDS[spec.law].from_spec(spec, spec.options, "control", context)
     except ArmsyncError as exc:
-        raise ScenarioError(str(exc)) from exc
+        raise ScenarioError(str(exc), errors=exc.errors) from exc
 
 
 def _check_initial_jacobians(arms, graph, control: ControlSpec, schedule, q0,

@@ -1,7 +1,8 @@
 """The sections of a scenario file: one parser per TOML table, each error naming its TOML path.
 
-:mod:`armsync.scenario.schema` assembles these into a :class:`~armsync.scenario.schema.Scenario`;
-the key sets here are the fields each table accepts (documented in docs/scenarios.md).
+:mod:`armsync.scenario.schema` assembles these into a :class:`~armsync.scenario.schema.Scenario`
+([control] is parsed in :mod:`armsync.scenario.control_table`); the key sets here are the
+fields each table accepts (documented in docs/scenarios.md).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from armsync.engine.options import MAX_EVENT_LOG
 __all__ = [
     "AGENT_KEYS", "CONTROL_KEYS", "DEFAULT_DAMPING", "DEFAULT_EPS", "DESIGN_KEYS",
     "DESIRED_KEYS", "GRAPH_KEYS", "OUTPUT_KEYS", "PRINTED_BOUNDS_KEYS", "PRINTED_FIGURES",
-    "SIMULATION_KEYS", "SOLVER_KEYS", "TOP_KEYS", "agent_count", "control_fields",
+    "SIMULATION_KEYS", "SOLVER_KEYS", "TOP_KEYS", "agent_count",
     "default_threshold", "design_fields", "law_name", "parse_agents", "parse_desired",
     "parse_graph", "parse_robots", "parse_schedule", "parse_solver", "raw_inverse",
     "read_matrix", "read_number", "read_table", "read_vector",
@@ -288,78 +289,6 @@ def _exosystem(d, arm) -> Exosystem:
         return Exosystem.build(S, rows, w0, t0, field="desired")
     except ArmsyncError as exc:
         raise ScenarioError(str(exc)) from exc
-
-
-def control_fields(data, graph: Digraph) -> dict:
-    """The [control] table, validated: the keyword arguments of ``schema.ControlSpec``. The
-    law's own keys (``options``) are checked by the law, once the spec is built."""
-    table = data.get("control")
-    law = table.get("law", "intermittent") if isinstance(table, Mapping) else "intermittent"
-    if law not in LAW_KINDS:
-        raise ScenarioError(f"control.law = {law!r}: expected one of "
-                            f"{', '.join(sorted(LAW_KINDS))}")
-    own_keys = LAW_KINDS[law].TABLE_KEYS
-    c = read_table(data, "control", "control", CONTROL_KEYS | own_keys)
-    n = graph.n_agents
-    lam = read_number(c, "lambda", "control", gt=0, le=GAIN_MAX)
-    coupling = read_number(c, "c", "control", ge=0, le=GAIN_MAX)
-    if ("pinned" in c) == ("pin_count" in c):
-        raise ScenarioError(
-            "control: give exactly one of pinned (a list of agents) or pin_count "
-            "(chooses agents in the order of Remark 4.1)"
-        )
-    if "pinned" in c:
-        pins = c["pinned"]
-        if not isinstance(pins, list) or not pins or any(
-            isinstance(p, bool) or not isinstance(p, int) for p in pins
-        ):
-            raise ScenarioError(f"control.pinned = {pins!r}: expected a list of agent numbers")
-        mask = np.zeros(n, dtype=bool)
-        for p in pins:
-            if not 1 <= p <= n:
-                raise ScenarioError(f"control.pinned: agent {p} is out of range 1..{n}")
-            if mask[p - 1]:
-                raise ScenarioError(f"control.pinned: agent {p} is listed twice")
-            mask[p - 1] = True
-    else:
-        count = c["pin_count"]
-        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= n:
-            raise ScenarioError(
-                f"control.pin_count = {count!r}: expected an integer in 1..{n}"
-            )
-        try:
-            mask = np.asarray(graph.pin(count, field="control.pin_count"), dtype=bool)
-        except ArmsyncError as exc:
-            raise ScenarioError(str(exc)) from exc
-    if "k" not in c:
-        raise ScenarioError("control.k: missing; give a gain (scalar or one per agent)")
-    kval = c["k"]
-    if isinstance(kval, list):
-        k = read_vector(kval, "control.k", n)
-    else:
-        k = np.full(n, read_number(c, "k", "control", gt=0, le=GAIN_MAX))  # each pinned
-    # Agents that apply their gain: the pinned ones, or all of them for a law whose every
-    # agent tracks a reference of its own (the observer law).
-    feedback = np.ones(n, dtype=bool) if LAW_KINDS[law].FEEDBACK_EVERY_AGENT else mask
-    for i in range(n):
-        if k[i] > GAIN_MAX:
-            raise ScenarioError(f"control.k[{i + 1}] = {k[i]:g}: expected a number <= "
-                                f"{GAIN_MAX:g}")
-        if k[i] < 0 or (feedback[i] and k[i] <= 0):
-            need = ("> 0 (agent is pinned)" if mask[i] else "> 0 (every agent tracks its "
-                    "own estimate)") if feedback[i] else ">= 0"
-            raise ScenarioError(f"control.k[{i + 1}] = {k[i]:g}: expected {need}")
-    inverse = c.get("inverse", "exact")
-    if inverse not in INVERSES:
-        raise ScenarioError(f"control.inverse = {inverse!r}: expected one of {INVERSES}")
-    damping = read_number(c, "damping", "control", default=DEFAULT_DAMPING, gt=0)
-    sliding = c.get("sliding", "error")
-    if sliding not in SLIDING_FORMS:
-        raise ScenarioError(f"control.sliding = {sliding!r}: expected one of "
-                            f"{', '.join(SLIDING_FORMS)}")
-    options = {key: c[key] for key in own_keys if key in c}
-    return dict(law=law, lam=lam, c=coupling, k=k * feedback, pinned=mask, inverse=inverse,
-                damping=damping, sliding=sliding, options=options)
 
 
 def parse_schedule(data, law: str) -> Schedule:
