@@ -567,3 +567,88 @@ def test_edited_file_is_read_again(tmp_path):
 def test_errors_are_value_errors():
     assert issubclass(RobotError, ValueError) and issubclass(RobotError, ArmsyncError)
     assert Path(shipped_urdf("panda")).is_file()
+
+
+# --- issue 27: the default tip, prismatic limits, the size of a chain ---------------------------
+CAMERA = ('<link name="camera"/><joint name="camera_joint" type="fixed"><parent link="link3"/>'
+          '<child link="camera"/><origin xyz="0 0.04 0"/></joint></robot>')
+
+
+def test_default_tip_with_several_leaves_is_refused(tmp_path):
+    """A massless camera frame beside the tool on the last moving link: the tool point would
+    move 0.04 m with the choice, so no tip is guessed; the message names the candidates and
+    the key to set."""
+    text = edited("</robot>", CAMERA)
+    message = refused(tmp_path, text, "link3", "tool", "camera")
+    assert "robots.arm.tip is not set" in message and "set robots.arm.tip to one of" in message
+    for tip in ("tool", "camera", "link3"):
+        assert UrdfArm.from_file(tmp_path / "arm.urdf", tip=tip).n_dof == 3
+
+
+def test_default_tip_follows_one_chain_of_fixed_joints(tmp_path):
+    """flange -> tool frame (one leaf): the tip is the leaf, as before."""
+    flange = ('<link name="flange"/><joint name="flange_joint" type="fixed">'
+              '<parent link="tool"/><child link="flange"/><origin xyz="0 0 0.05"/></joint>'
+              '</robot>')
+    arm = UrdfArm.from_file(write(tmp_path, edited("</robot>", flange)))
+    np.testing.assert_allclose(arm.tool_translation, [0.2, 0.0, 0.05])
+
+
+@pytest.mark.parametrize("extra, given", [
+    ("", "no <limit>"), ('<limit effort="10" velocity="1"/>', "no position limits"),
+    ('<limit lower="-0.1" effort="10" velocity="1"/>', "no upper limit"),
+    ('<limit upper="0.1" effort="10" velocity="1"/>', "no lower limit")])
+def test_prismatic_joint_needs_both_limits(tmp_path, extra, given):
+    text = edited(JOINT2, joint("joint2", "link1", "link2", kind="prismatic", axis="1 0 0",
+                                extra=extra))
+    message = refused(tmp_path, text, "joint2")
+    assert f"prismatic joint 'joint2' has {given}; expected <limit lower=... upper=...>" \
+        in message
+
+
+def test_revolute_joint_without_limits_is_unbounded(tmp_path):
+    text = edited(JOINT2, joint("joint2", "link1", "link2", extra=""))
+    arm = UrdfArm.from_file(write(tmp_path, text))
+    assert np.isinf(arm.lower[1]) and np.isinf(arm.upper[1])
+
+
+def long_chain(n_moving, n_fixed=0):
+    """A URDF of n_moving revolute joints in a row, then n_fixed fixed ones."""
+    links = [f'<link name="l{k}">{inertial()}</link>' for k in range(1, n_moving + n_fixed + 1)]
+    joints = [joint(f"j{k}", f"l{k - 1}", f"l{k}", kind="revolute" if k <= n_moving else
+                    "fixed") for k in range(1, n_moving + n_fixed + 1)]
+    return '<robot name="long"><link name="l0"/>' + "".join(links + joints) + "</robot>"
+
+
+def test_chain_of_more_than_max_dof_joints_is_refused(tmp_path):
+    from armsync.robots.base import MAX_DOF
+
+    message = refused(tmp_path, long_chain(MAX_DOF + 1), "l0", f"l{MAX_DOF + 1}")
+    assert f"has {MAX_DOF + 1} moving joints; armsync models arms of at most {MAX_DOF}" \
+        in message
+    assert UrdfArm.from_file(write(tmp_path, long_chain(MAX_DOF), "ok.urdf")).n_dof == MAX_DOF
+
+
+def test_file_of_more_than_max_urdf_joints_is_refused_before_parsing(tmp_path, monkeypatch):
+    """A 10,000-link file is refused from its count of <joint> elements, before the number
+    checks and yourdfpy's parse (which take seconds there)."""
+    from armsync.robots.urdf_file import MAX_URDF_JOINTS
+
+    def no_parse(*args, **kwargs):
+        raise AssertionError("parsed")
+
+    monkeypatch.setattr(urdf_file, "check_numbers", no_parse)
+    message = refused(tmp_path, long_chain(1, MAX_URDF_JOINTS))
+    assert f"the file has {MAX_URDF_JOINTS + 1} <joint> elements; armsync reads URDF files " \
+           f"of at most {MAX_URDF_JOINTS} joints" in message
+
+
+def test_planar_arm_of_more_than_max_dof_links_is_refused():
+    from armsync.robots import PlanarArm
+    from armsync.robots.base import MAX_DOF
+
+    n = MAX_DOF + 1
+    with pytest.raises(RobotError, match=rf"robots\.arm\.link_lengths has {n} entries: "
+                                         rf"armsync models arms of at most {MAX_DOF} links"):
+        PlanarArm.from_parameters(link_lengths=[0.1] * n, link_masses=[1.0] * n,
+                                  com_distances=[0.05] * n, field="robots.arm")

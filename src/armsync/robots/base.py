@@ -29,8 +29,15 @@ import jax.numpy as jnp
 from armsync.errors import RobotError
 from armsync.registry import register_kind
 
-__all__ = ["ROBOT_KINDS", "AbstractArm", "register_robot", "robot_from_table", "stack_arms",
-           "unstack_arm"]
+__all__ = ["MAX_DOF", "ROBOT_KINDS", "AbstractArm", "register_robot", "robot_from_table",
+           "stack_arms", "unstack_arm"]
+
+# The most joints an arm may have. The engine's row layout writes M, J and C dq entry by
+# entry (n^2 kernels), so the cost of loading a scenario (the initial Jacobian check) and of
+# compiling its loop grows as n^2: measured `armsync show` of one planar arm, 2-core x86_64,
+# 3.5 s of it importing: 100 joints 4.1 s, 200 joints 5.4 s, 2,000 joints 84 s; a URDF chain
+# of 1,000 joints 25 s. Built arms have at most a few dozen joints (the Panda 7).
+MAX_DOF = 100
 
 
 class AbstractArm(eqx.Module):

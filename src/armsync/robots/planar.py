@@ -35,7 +35,7 @@ import numpy as np
 
 from armsync._fastmath import materialize, sincos, stack_matrix
 from armsync.errors import RobotError
-from armsync.robots.base import AbstractArm, register_robot
+from armsync.robots.base import MAX_DOF, AbstractArm, register_robot
 from armsync.validate import no_unknown, real, required, vector
 
 TASK_SPACES = ("position", "pose")
@@ -118,6 +118,10 @@ class PlanarArm(AbstractArm):
         paper's choice (Section 5)."""
         lengths = _positive_vector(link_lengths, f"{field}.link_lengths")
         n = lengths.size
+        if n > MAX_DOF:
+            raise RobotError(f"{field}.link_lengths has {n} entries: armsync models arms of "
+                             f"at most {MAX_DOF} links (MAX_DOF; the closed loop's cost grows "
+                             "as the square of the number of joints)")
         masses = _positive_vector(link_masses, f"{field}.link_masses", n)
         lc = _positive_vector(com_distances, f"{field}.com_distances", n)
         for k in range(n):

@@ -14,13 +14,18 @@ folds every fixed joint in:
 - the links rigidly attached to the base (and everything above it) do not move and are
   dropped; those beyond the tip, attached by fixed joints, are lumped into the last body.
 
+``base`` is placed in the world by the arm's ``base_xyz``/``base_rpy``: the links above it
+and their joints, moving or fixed, are not part of the model at all.
+
 Refused, each naming the URDF element: what urdf_file refuses, an unknown base or tip
-link, a tip that is not below the base, a link with two parents (a closed loop), a moving
-joint that leaves the chain (a branch), or one below the tip, joint types other than
-revolute, continuous, prismatic and fixed, mimic joints, a zero joint axis, and a moving body
-without any ``<inertial>``, with a mass <= 0, or with an inertia that is not a rigid body's
-(not symmetric positive definite, or principal moments that break the triangle inequality),
-and an origin or a lumped body whose numbers overflow.
+link, a tip that is not below the base, no tip given where the links fixed to the last
+moving link end in several leaves (which is the tool is ambiguous), a link with two parents
+(a closed loop), a moving joint that leaves the chain (a branch), or one below the tip, more
+than ``MAX_DOF`` moving joints, a prismatic joint without both position limits, joint types
+other than revolute, continuous, prismatic and fixed, mimic joints, a zero joint axis, and a
+moving body without any ``<inertial>``, with a mass <= 0, or with an inertia that is not a
+rigid body's (not symmetric positive definite, or principal moments that break the triangle
+inequality), and an origin or a lumped body whose numbers overflow.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from armsync.errors import RobotError
+from armsync.robots.base import MAX_DOF
 from armsync.robots.urdf_file import read_urdf, regular_file
 
 __all__ = ["MOVING_TYPES", "Chain", "load_chain", "rpy_matrix"]
@@ -151,6 +157,11 @@ def _load_chain(path: str, shown: str, mtime: int, base, tip, field: str) -> Cha
     if not moving:
         raise RobotError(f"{where}: no revolute, continuous or prismatic joint between "
                          f"{base!r} and {tip!r}")
+    if len(moving) > MAX_DOF:
+        raise RobotError(f"{where}: the chain from {base!r} to {tip!r} has {len(moving)} "
+                         f"moving joints; armsync models arms of at most {MAX_DOF} joints "
+                         "(MAX_DOF; the closed loop's cost grows as the square of the number "
+                         "of joints)")
     _check_off_chain(base, tip, path_joints, children, where)
 
     # Origins: fold fixed joints into the next moving joint (and the tip's transform).
@@ -217,8 +228,10 @@ def _check_finite(chain, where):
 
 def _default_tip(base, children, where, field):
     """The end of the chain below ``base``: the child link of the last moving joint (the
-    moving joints below the base must form one chain), then on along fixed joints while
-    each link has exactly one child (a flange, a tool frame)."""
+    moving joints below the base must form one chain), then on along fixed joints to the
+    one leaf of the links fixed to it (a flange, a tool frame). Where those links end in
+    several leaves (a flange and a camera frame), which one is the tool is ambiguous: refused,
+    naming the candidates."""
     last, stack, ends = None, [base], []
     while stack:
         link = stack.pop()
@@ -232,10 +245,26 @@ def _default_tip(base, children, where, field):
             ends.append(joint.child)
         stack.extend(j.child for j in moving + fixed)
     # No moving joint: the end of the fixed chain, which load_chain then refuses by name.
-    tip = base if last is None else ends[-1] if len(ends) == 1 else _deepest(ends, children)
-    while len(children.get(tip, [])) == 1:
-        tip = children[tip][0].child
-    return tip
+    if last is None:
+        # No moving joint: the end of the fixed chain, which load_chain then refuses by name.
+        tip = base
+        while len(children.get(tip, [])) == 1:
+            tip = children[tip][0].child
+        return tip
+    end = ends[-1] if len(ends) == 1 else _deepest(ends, children)
+    leaves, stack = [], [end]
+    while stack:
+        link = stack.pop()
+        below = children.get(link, [])
+        if not below:
+            leaves.append(link)
+        stack.extend(j.child for j in below)
+    if len(leaves) == 1:
+        return leaves[0]
+    named = ", ".join(repr(name) for name in [end, *sorted(leaves)])
+    raise RobotError(f"{where}: {field}.tip is not set and the links fixed to {end!r} (the "
+                     f"last moving link) end in {len(leaves)} leaves, so the tool link is "
+                     f"ambiguous; set {field}.tip to one of {named}")
 
 
 def _deepest(ends, children):
@@ -299,14 +328,29 @@ def _origin(joint) -> np.ndarray:
 
 
 def _limits(joint, where):
-    if joint.type == "continuous" or joint.limit is None:
+    """(lower, upper) of a moving joint: -inf, inf for a continuous joint and for a revolute
+    one without position limits (a side left out is unbounded); a prismatic joint must give
+    both (URDF requires them, and a travel armsync chose would be a guess, while the design's
+    joint box needs one)."""
+    if joint.type == "continuous":
         return -np.inf, np.inf
-    lo = -np.inf if joint.limit.lower is None else float(joint.limit.lower)
-    hi = np.inf if joint.limit.upper is None else float(joint.limit.upper)
-    if lo == hi == 0.0:
-        # URDF's defaults when <limit> gives only effort and velocity: read as "no position
-        # limits" (an explicit lower = upper = 0 would lock the joint; use a fixed joint).
+    lo = hi = None
+    if joint.limit is not None:
+        lo, hi = joint.limit.lower, joint.limit.upper
+    # lower = upper = 0 is URDF's reading of a <limit> that gives only effort and velocity:
+    # taken as "no position limits" (a joint locked at 0 would be a fixed joint).
+    unlimited = lo is not None and hi is not None and float(lo) == float(hi) == 0.0
+    if joint.type == "prismatic" and (lo is None or hi is None or unlimited):
+        given = "no <limit>" if joint.limit is None else \
+            "no lower limit" if lo is None and hi is not None else \
+            "no upper limit" if hi is None and lo is not None else "no position limits"
+        raise RobotError(f"{where}: prismatic joint {joint.name!r} has {given}; expected "
+                         "<limit lower=... upper=...> [m] (URDF requires both for a "
+                         "prismatic joint)")
+    if unlimited:
         return -np.inf, np.inf
+    lo = -np.inf if lo is None else float(lo)
+    hi = np.inf if hi is None else float(hi)
     if not lo < hi:
         raise RobotError(f"{where}: joint {joint.name!r} has <limit lower={lo:g} "
                          f"upper={hi:g}>; expected lower < upper")

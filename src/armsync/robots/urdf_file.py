@@ -2,11 +2,12 @@
 number armsync takes from it, done before yourdfpy builds its model (from which
 :mod:`armsync.robots.urdf_chain` takes the chain).
 
-- **The file**: a regular file of at most ``MAX_URDF_BYTES``. A symbolic link is followed;
-  its target must be a regular file. A folder, a FIFO, a socket or a device is refused by
-  what it is, from ``stat``, without being opened (opening a FIFO waits for a writer). The
-  file is then opened non-blocking and checked again on the open descriptor, so that a FIFO
-  put in its place in between cannot block either.
+- **The file**: a regular file of at most ``MAX_URDF_BYTES``, with at most
+  ``MAX_URDF_JOINTS`` joints. A symbolic link is followed; its target must be a regular
+  file. A folder, a FIFO, a socket or a device is refused by what it is, from ``stat``,
+  without being opened (opening a FIFO waits for a writer). The file is then opened
+  non-blocking and checked again on the open descriptor, so that a FIFO put in its place in
+  between cannot block either.
 - **The XML**: well-formed (libxml2 without recovery; the first error with its line and
   column), no ``<!DOCTYPE>`` (so no entity is ever expanded), a ``<robot>`` root element;
   every ``<link>`` and ``<joint>`` named, each name once, every joint with
@@ -31,14 +32,19 @@ import re
 import stat
 
 from armsync.errors import RobotError
+from armsync.robots.base import MAX_DOF
 from armsync.validate import real, vector
 
-__all__ = ["JOINT_NUMBERS", "LINK_NUMBERS", "MAX_URDF_BYTES", "read_bytes", "read_urdf",
-           "regular_file"]
+__all__ = ["JOINT_NUMBERS", "LINK_NUMBERS", "MAX_URDF_BYTES", "MAX_URDF_JOINTS", "read_bytes",
+           "read_urdf", "regular_file"]
 
 # The shipped Panda is 15 kB; URDFs with every mesh inlined run to a few MB. The cap keeps a
 # large file named by mistake (a data set, a disk image) from being read whole into memory.
 MAX_URDF_BYTES = 64 * 2**20
+# The most <joint> elements a file may have, of any type: ten times the longest chain
+# (MAX_DOF) leaves room for fixed frames, hands and sensors, and the checks and yourdfpy's
+# parse of a file at the cap take about 0.6 s (10,000 joints: 6 s, of a chain refused anyway).
+MAX_URDF_JOINTS = 10 * MAX_DOF
 # A name or attribute value longer than this is cut in a message.
 SHOWN_CHARS = 60
 # What a path is when it is not a regular file, by stat's mode tests.
@@ -206,6 +212,11 @@ def read_urdf(path: str, shown: str, field: str):
     data = read_bytes(path, shown, field)
     root = parse_xml(data, shown, field)
     where = f"{field} ({os.path.basename(shown)})"
+    count = len(root.findall("joint"))
+    if count > MAX_URDF_JOINTS:
+        raise RobotError(f"{where}: the file has {count} <joint> elements; armsync reads URDF "
+                         f"files of at most {MAX_URDF_JOINTS} joints (MAX_URDF_JOINTS) and "
+                         f"chains of at most {MAX_DOF} moving joints")
     check_structure(root, where)
     check_numbers(root, where)
     try:
