@@ -26,7 +26,7 @@ from armsync.communication.log import Channel, CommunicationLog
 from armsync.metrics import compute_metrics
 from armsync.report.html_run import agent_table, metric_rows
 from armsync.result import Status
-from armsync.result_io import load_result
+from armsync.result_io import load_result, read_result_csv
 from armsync.scenario import load_scenario, run_scenario
 
 T1 = 0.3
@@ -88,7 +88,7 @@ def test_csv_tables_and_mat_hold_the_reference_beside_x(plain, with_reference, t
     ref = with_reference.reference
     est = expected_estimation(with_reference)
     long_plain = plain.to_dataframe()
-    long = pd.read_csv(with_reference.save_csv(tmp_path / "long.csv"))
+    long = read_result_csv(with_reference.save_csv(tmp_path / "long.csv"))
     refs = [f"reference_{k + 1}" for k in range(m)]
     after_xd = list(long.columns).index(f"xd_{m}") + 1
     assert list(long.columns[after_xd:after_xd + m]) == refs
@@ -99,7 +99,7 @@ def test_csv_tables_and_mat_hold_the_reference_beside_x(plain, with_reference, t
     np.testing.assert_array_equal(long["estimation_error"].to_numpy(), est.reshape(-1))
 
     wide_plain = plain.to_dataframe(wide=True)
-    wide = pd.read_csv(with_reference.save_csv(tmp_path / "wide.csv", wide=True))
+    wide = read_result_csv(with_reference.save_csv(tmp_path / "wide.csv", wide=True))
     columns = list(wide.columns)
     for i in range(N_AGENTS):
         x_last = columns.index(f"x_{i + 1}_{m}")

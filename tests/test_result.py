@@ -93,6 +93,8 @@ def test_netcdf_variables_and_dimensions(result, netcdf):
         "pinned": ("agent",), "k": ("agent",), "q0": ("agent", "joint"),
         "dq0": ("agent", "joint"), "law_event_t": ("law_event",),
         "work_start": ("work_interval",), "work_end": ("work_interval",),
+        # The unit of each joint and task coordinate (armsync.units).
+        "joint_units": ("agent", "joint"), "task_units": ("task",),
     }
     assert set(ds.data_vars) == set(dims)
     for name, d in dims.items():
@@ -132,8 +134,9 @@ def test_netcdf_attributes_are_json(result, netcdf):
 # --- CSV ----------------------------------------------------------------------------------
 def test_csv_header_and_one_row_per_time_and_agent(result, csv_rows):
     _, rows = csv_rows
-    # The first columns as before work was added, for old readers.
-    assert rows[0] == ["t", "agent", "x_1", "x_2", "xd_1", "xd_2", "error", "work"]
+    # The first columns as before work was added; each header names its unit.
+    assert rows[0] == ["t [s]", "agent [1]", "x_1 [m]", "x_2 [m]", "xd_1 [m]", "xd_2 [m]",
+                       "error [m]", "work [1]"]
     body = rows[1:]
     assert len(body) == result.t.size * result.n_agents
     agents = [int(r[1]) for r in body]

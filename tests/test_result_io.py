@@ -18,7 +18,7 @@ from armsync.errors import ArmsyncError
 from armsync.metrics import compute_metrics
 from armsync.report.run_outputs import write_run
 from armsync.result import Result
-from armsync.result_io import load_result, scenario_from_result
+from armsync.result_io import load_result, read_result_csv, scenario_from_result
 from armsync.scenario import load_scenario, run_scenario
 
 ARRAYS = ("t", "effort", "manipulability", "work", "q", "dq", "x", "xd", "u", "coupling",
@@ -217,7 +217,10 @@ def test_every_variable_and_coordinate_has_units_and_a_long_name(fig4, net_event
                 assert var.attrs.get("units"), name
                 assert var.attrs.get("long_name"), name
             assert ds["effort"].attrs["units"] == "N2 m2 s"
-            assert ds["manipulability"].attrs["units"] == "m2"  # 2 positions, revolute
+            # |det J_s| is dimensionless; with L = 1 m it is |det J| in m^2 (2 positions,
+            # revolute joints).
+            assert ds["manipulability"].attrs["units"] == "1"
+            assert ds["manipulability"].attrs["singular_length"] == 1.0
             assert ds["time"].attrs["units"] == "s"
             assert ds["work"].attrs["units"] == ds["passage_count"].attrs["units"] == "1"
 
@@ -281,7 +284,11 @@ def test_long_csv_keeps_its_columns_first_and_adds_work(fig4):
     import pandas as pd
 
     r, folder, _ = fig4
-    table = pd.read_csv(folder / "result.csv")
+    header = pd.read_csv(folder / "result.csv", nrows=0).columns.tolist()
+    assert header == ["t [s]", "agent [1]", "x_1 [m]", "x_2 [m]", "xd_1 [m]", "xd_2 [m]",
+                      "error [m]", "work [1]"]  # units in the header (issue 27 item 4)
+    table = read_result_csv(folder / "result.csv")
+    assert table.attrs["units"] == r.to_dataframe().attrs["units"]
     assert list(table.columns) == ["t", "agent", "x_1", "x_2", "xd_1", "xd_2", "error", "work"]
     assert len(table) == r.t.size * 6
     np.testing.assert_array_equal(table["x_2"].values.reshape(-1, 6), r.x[:, :, 1])
@@ -294,7 +301,7 @@ def test_wide_csv_has_one_row_per_instant(fig4):
     import pandas as pd
 
     r, folder, _ = fig4
-    table = pd.read_csv(folder / "result-wide.csv")
+    table = read_result_csv(folder / "result-wide.csv")
     assert len(table) == r.t.size
     assert list(table.columns[:4]) == ["t", "work", "xd_1", "xd_2"]
     agent_3 = [c for c in table.columns if c.split("_")[1:2] == ["3"]]

@@ -112,8 +112,9 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         ``singular_passages`` lists the passages through det J_i = 0 where nothing watched
         them (:attr:`armsync.result.Result.passages`); ``passages`` per agent counts all.
         A run with a per-agent reference (:attr:`armsync.result.Result.reference`) adds
-        :func:`estimation_metrics` to each agent and to ``overall``; other runs have
-        exactly the keys above.
+        :func:`estimation_metrics` to each agent and to ``overall``; a pose task (task
+        coordinates in m and rad) adds :func:`pose_error_metrics` (its ``error`` metrics
+        mix m and rad); other runs have exactly the keys above.
     """
     t0, t1 = result.t_span
     if settle_time is None:
@@ -181,6 +182,12 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
         singular_passages=[dict(p) for p in result.passages],
         joint_limits=[dict(c) for c in result.joint_limits],
     )
+    if result.error_position is not None:
+        per, total = pose_error_metrics(result.error_position, result.error_orientation,
+                                        after)
+        for agent, extra in zip(per_agent, per, strict=True):
+            agent.update(extra)
+        overall.update(total)
     estimation = result.estimation_error
     if estimation is not None:
         per, total = estimation_metrics(estimation, after)
@@ -190,6 +197,23 @@ def compute_metrics(result: Result, *, settle_time: float | None = None) -> dict
     if result.communication is not None:
         out["communication"] = communication_metrics(result.communication)
     return out
+
+
+def pose_error_metrics(position: np.ndarray, orientation: np.ndarray, after: np.ndarray):
+    """A pose task's errors apart: per agent and overall (the largest over agents)
+    ``max_position_error_after_t0`` [m], ``max_orientation_error_after_t0`` [rad] (None
+    when no saved instant is after T0), ``final_position_error`` [m] and
+    ``final_orientation_error`` [rad]. ``position``, ``orientation``: (T, N)
+    (:attr:`armsync.result.Result.error_position`, ``error_orientation``)."""
+    per = []
+    for i in range(position.shape[1]):
+        per.append(dict(max_position_error_after_t0=_max_or_none(position[after, i]),
+                        max_orientation_error_after_t0=_max_or_none(orientation[after, i]),
+                        final_position_error=float(position[-1, i]),
+                        final_orientation_error=float(orientation[-1, i])))
+    total = {key: (None if any(a[key] is None for a in per)
+                   else float(np.max([a[key] for a in per]))) for key in per[0]}
+    return per, total
 
 
 def estimation_metrics(estimation_error: np.ndarray, after: np.ndarray):

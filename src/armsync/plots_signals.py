@@ -60,8 +60,10 @@ def pinned_of(result: Result, pinned) -> list[int]:
 @of_a_run
 def plot_manipulability(result: Result, path=None, *, title=None, labels=None,
                         threshold=None):
-    """The ``manipulability`` figure: |det J_i(q_i)| of each agent over time (log axis;
-    sqrt(det J J^T) for a redundant arm). Marked: the singular watch's ``threshold``
+    """The ``manipulability`` figure: the singular watch's measure |det J_s,i(q_i)| of each
+    agent over time (log axis; sqrt(det J_s J_s^T) for a redundant arm; J_s = J scaled by
+    ``solver.singular_length`` L, :func:`armsync.engine.closed_loop.jacobian_measure`; with
+    L = 1 m it is |det J| in SI units). Marked: the singular watch's ``threshold``
     (default: the run's ``singular_threshold``; it stops the run only where the law uses
     J_i^{-1}), the stop, and every unwatched passage through det J_i = 0 in
     ``result.passages`` (a triangle at the bottom, in the agent's colour: legal, e.g. in rest
@@ -75,9 +77,11 @@ def plot_manipulability(result: Result, path=None, *, title=None, labels=None,
                 label=label)
     handles = ax.get_legend_handles_labels()[0]
     threshold = singular_threshold_of(result, threshold)
+    length = float(result.solver.get("singular_length", 1.0))
+    measure = "|det J|" if length == 1.0 else f"|det J_s| (L = {length:g} m)"
     if threshold is not None:
         handles.append(ax.axhline(threshold, **THRESHOLD_STYLE,
-                                  label=f"singular watch |det J| = {threshold:g}"))
+                                  label=f"singular watch {measure} = {threshold:g}"))
     mark_stop(ax, result)
     if result.passages:
         # x in data, y in axes: the passages sit on the bottom edge whatever the decades.
@@ -94,7 +98,7 @@ def plot_manipulability(result: Result, path=None, *, title=None, labels=None,
                 or h.get_label().startswith("stopped (")]
     log_axis(ax, np.append(det, threshold or np.inf))
     time_axis(ax, result)
-    ax.set_ylabel(r"$|\det J_i(q_i)|$")
+    ax.set_ylabel(r"$|\det J_i(q_i)|$" if length == 1.0 else r"$|\det J_{s,i}(q_i)|$")
     ax.grid(True, which="major", alpha=0.3)
     outside_legend(fig, handles)
     set_title(fig, result, title, "Manipulability")

@@ -10,13 +10,15 @@ every variable, the scenario's TOML, the graph, gains and initial state) with di
 from __future__ import annotations
 
 import dataclasses
-import html
 import json
 from pathlib import Path
 
 import numpy as np
 
 from armsync.io import atomic_write
+from armsync.result_variables import (COORDINATE_ATTRS, add_communication, add_description,
+                                     add_passages, joint_attrs, task_attrs)
+from armsync.units import MIXED, common_unit
 
 # "interrupted": a run of a block-diagonal batch ("stack" mode) stopped by another run.
 STATUS_CODES = ("ok", "singular", "diverged", "desired", "stalled", "max_steps", "failed",
@@ -44,11 +46,17 @@ class Result:
 
     Attributes:
         t: (T,) saved instants [s]; the last is where integration stopped.
-        q, dq: (T, N, n) joint angles [rad] and speeds [rad/s].
+        q, dq: (T, N, n) joint coordinates and speeds: [rad] and [rad/s] for a revolute
+            joint, [m] and [m/s] for a prismatic one (:attr:`joint_units`).
         effort: (T, N) running integral of |u_i|^2 [N^2 m^2 s].
-        x: (T, N, m) end-effector positions; xd: (T, m) desired positions [m].
-        u: (T, N, n) pinning control torques; coupling: (T, N, n) coupling torques [N m].
-        manipulability: (T, N) |det J_i| (sqrt(det J J^T) for redundant arms).
+        x: (T, N, m) task coordinates of the end effectors; xd: (T, m) desired ones: [m]
+            for a position coordinate, [rad] for an angle (:attr:`task_units`).
+        u: (T, N, n) pinning control torques; coupling: (T, N, n) coupling torques: [N m]
+            on a revolute joint, [N] (forces) on a prismatic one.
+        manipulability: (T, N) the singular watch's |det J_s,i| (sqrt(det J_s J_s^T) for
+            redundant arms), dimensionless: J scaled by ``solver.singular_length`` L
+            (:func:`armsync.engine.closed_loop.jacobian_measure`); |det J| in SI units
+            when L = 1 m.
         work: (T,) True in work time.
         status: how the run ended.
         t_span: the requested (t0, t1).
@@ -113,10 +121,52 @@ class Result:
 
     @property
     def error(self) -> np.ndarray:
-        """(T, N) tracking error norms ||x_i - x_d|| [m]."""
+        """(T, N) tracking error norms ||x_i - x_d|| over every task coordinate: [m] for a
+        position task; for a pose task the norm mixes m and rad (see
+        :attr:`error_position` and :attr:`error_orientation`)."""
         if self.x is None:
             return self.tracking_error
         return np.linalg.norm(self.x - self.xd[:, None, :], axis=-1)
+
+    @property
+    def joint_units(self) -> list | None:
+        """(N, n) lists, "rad" (revolute) or "m" (prismatic) per agent and joint, from the
+        metadata (:mod:`armsync.units`); None when the run has no joint dimension."""
+        return self._units()[0]
+
+    @property
+    def task_units(self) -> list | None:
+        """(m,) "m" (position) or "rad" (angle) per task coordinate; None for a
+        metrics-only run."""
+        return self._units()[1]
+
+    def _units(self):
+        from armsync.units import result_units
+
+        n_dof = (self.q.shape[-1] if self.has_trajectory
+                 else np.shape(self.metadata["q0"])[-1] if "q0" in self.metadata else None)
+        return result_units(self.metadata, self.n_agents, n_dof,
+                            self.x.shape[-1] if self.has_trajectory else None)
+
+    @property
+    def error_position(self) -> np.ndarray | None:
+        """(T, N) ||x_p,i - x_d,p|| [m] over the position coordinates, for a task that also
+        has angles (a pose task); None otherwise (then :attr:`error` is in m) or for a
+        metrics-only run."""
+        return self._split_error()[0]
+
+    @property
+    def error_orientation(self) -> np.ndarray | None:
+        """(T, N) ||x_o,i - x_d,o|| [rad] over the angle coordinates of a pose task (the
+        plain difference, as the law's e_i); None otherwise."""
+        return self._split_error()[1]
+
+    def _split_error(self):
+        from armsync.units import split_error
+
+        if not self.has_trajectory:
+            return None, None
+        return split_error(self.x, self.xd, self.task_units) or (None, None)
 
     @property
     def estimation_error(self) -> np.ndarray | None:
@@ -147,52 +197,68 @@ class Result:
 
         tna = ("time", "agent")
         coords = dict(time=self.t, agent=np.arange(1, self.n_agents + 1))
+        joint_units, task_units = self._units()
+        length = float(self.solver.get("singular_length", 1.0))
         manip_units = self.metadata.get("manipulability_units")
+        mixed_task = task_units is not None and common_unit(task_units) == MIXED
         data = dict(
-            error=(tna, self.error, {"units": "m", "long_name": "||x_i - x_d||"}),
+            error=(tna, self.error, {"units": MIXED if mixed_task else "m",
+                                     "long_name": "||x_i - x_d|| over every task coordinate"
+                                     + (" (m and rad together: see error_position and "
+                                        "error_orientation)" if mixed_task else "")}),
             effort=(tna, self.effort, {"units": "N2 m2 s",
                                        "long_name": "int |u_i|^2 dt (running integral)"}),
             manipulability=(tna, self.manipulability, {
-                "units": manip_units or "1",
-                "long_name": "|det J_i| (sqrt(det J_i J_i^T) for a redundant arm); J maps "
-                             "joint speeds to task velocities, so the unit is the product "
-                             "of the task coordinates' units over the joints' (m^p for p "
-                             "position coordinates and revolute joints)"
-                             + ("" if manip_units else "; here not one unit: units = 1 "
-                                                       "stands for that mix")}),
+                "units": "1", "singular_length": length,
+                "long_name": "|det J_s,i| (sqrt(det J_s J_s^T) for a redundant arm), J_s = "
+                             "S_x^-1 J S_q dimensionless: rows of position coordinates "
+                             "divided by L = singular_length [m], columns of prismatic "
+                             "joints times L; with L = 1 m the value of |det J_i| in SI "
+                             "units" + (f" ({manip_units})" if manip_units else "")}),
             work=(("time",), self.work.astype(np.int8), {"units": "1",
                                                          "long_name": "1 in work time"}),
         )
-        n_dof = (self.q.shape[-1] if self.has_trajectory
-                 else np.shape(self.metadata["q0"])[-1] if "q0" in self.metadata else None)
-        if n_dof is not None:
-            coords["joint"] = np.arange(1, n_dof + 1)
+        if joint_units is not None:
+            coords["joint"] = np.arange(1, len(joint_units[0]) + 1)
+            data["joint_units"] = (("agent", "joint"), np.array(joint_units, dtype=str), {
+                "units": "1", "long_name": "unit of joint coordinate j of agent i: rad "
+                                           "(revolute) or m (prismatic)"})
         if self.has_trajectory:
             coords["task"] = np.arange(1, self.x.shape[-1] + 1)
+            data["task_units"] = (("task",), np.array(task_units, dtype=str), {
+                "units": "1", "long_name": "unit of task coordinate k: m (position) or rad "
+                                           "(angle)"})
             tnj = ("time", "agent", "joint")
             data.update(
-                q=(tnj, self.q, {"units": "rad", "long_name": "joint angles q_i"}),
-                dq=(tnj, self.dq, {"units": "rad/s", "long_name": "joint speeds dq_i"}),
+                q=(tnj, self.q, joint_attrs(joint_units, "q", "joint coordinates q_i")),
+                dq=(tnj, self.dq, joint_attrs(joint_units, "dq", "joint speeds dq_i")),
                 x=(("time", "agent", "task"), self.x,
-                   {"units": "m", "long_name": "end-effector position x_i = h_i(q_i)"}),
-                xd=(("time", "task"), self.xd, {"units": "m",
-                                                "long_name": "desired position x_d"}),
-                u=(tnj, self.u, {"units": "N m", "long_name": "pinning control torque u_i"}),
-                coupling=(tnj, self.coupling, {"units": "N m",
-                                               "long_name": "coupling torque of agent i"}),
+                   task_attrs(task_units, "end-effector task coordinates x_i = h_i(q_i)")),
+                xd=(("time", "task"), self.xd, task_attrs(task_units, "desired x_d")),
+                u=(tnj, self.u, joint_attrs(joint_units, "u", "pinning control torque u_i")),
+                coupling=(tnj, self.coupling, joint_attrs(joint_units, "coupling",
+                                                          "coupling torque of agent i")),
             )
+            if self.error_position is not None:
+                data.update(
+                    error_position=(tna, self.error_position, {
+                        "units": "m", "long_name": "||x_p,i - x_d,p|| over the position "
+                                                   "coordinates"}),
+                    error_orientation=(tna, self.error_orientation, {
+                        "units": "rad", "long_name": "||x_o,i - x_d,o|| over the angle "
+                                                     "coordinates"}))
             if self.reference is not None:
-                data["reference"] = (("time", "agent", "task"), self.reference, {
-                    "units": "m", "long_name": "reference x_d,i that agent i tracks (its "
-                                               "estimate C w_i of the leader's x_d)"})
-        _add_passages(self, coords, data)
+                data["reference"] = (("time", "agent", "task"), self.reference, task_attrs(
+                    task_units, "reference x_d,i that agent i tracks (its estimate C w_i of "
+                                "the leader's x_d)"))
+        add_passages(self, coords, data)
         coords["law_event"] = np.arange(1, len(self.law_events) + 1)
         data["law_event_t"] = (("law_event",), np.asarray(self.law_events, dtype=float),
                                {"units": "s", "long_name": "time of a control-law event "
                                                            "(its own trigger)"})
-        _add_description(self.metadata, coords, data)
+        add_description(self.metadata, coords, data, joint_units)
         if self.communication is not None:
-            _add_communication(self.communication, coords, data)
+            add_communication(self.communication, coords, data)
         for name, value in coords.items():
             coords[name] = (name, value, COORDINATE_ATTRS[name])
         attrs = dict(
@@ -257,8 +323,14 @@ class Result:
         coupling_i_j, error_i``. A run with a per-agent reference (:attr:`reference`) adds
         ``reference_k`` after ``xd_k`` and ``estimation_error`` after ``error`` (long),
         ``reference_i_k`` after ``x_i_k`` and ``estimation_error_i`` after ``error_i``
-        (wide). Floats are written in full (repr), so they read back exactly."""
+        (wide); a pose task adds ``error_position``/``error_orientation`` after ``error``
+        (:func:`armsync.result_io.result_dataframe`). Every header is ``name [unit]``
+        (e.g. ``q_1_2 [m]`` for a prismatic joint, ``x_4 [rad]``): strip `` [...]`` to get
+        the DataFrame's column names. Floats are written in full (repr), so they read back
+        exactly."""
         table = self.to_dataframe(wide=wide)
+        units = table.attrs["units"]
+        table = table.rename(columns={c: f"{c} [{units[c]}]" for c in table.columns})
         return atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
 
     def save_mat(self, path) -> Path:
@@ -272,44 +344,23 @@ class Result:
         return atomic_write(path, lambda tmp: scipy.io.savemat(tmp, contents, appendmat=False,
                                                               do_compression=True))
 
+    def summary_rows(self) -> list[tuple[str, str]]:
+        """(label, text) rows of the run's summary (:func:`armsync.result_summary.rows`)."""
+        from armsync.result_summary import rows
+
+        return rows(self)
+
+    def __repr__(self) -> str:
+        """One screen: the summary rows (the notebook's table as text), not the arrays."""
+        from armsync.result_summary import text
+
+        return text(self)
+
     def _repr_html_(self) -> str:
-        """A notebook's summary: status, horizon, agents, the worst error after T0 (when the
-        metadata give settle_time; the worst estimation error too for a run with a per-agent
-        reference) and the traffic (when the law logs it)."""
-        m = self.metadata
-        rows = [("status", f"{self.status.code}: {self.status.message} "
-                           f"(t = {self.status.t:.6g} s)"),
-                ("horizon", f"[{self.t_span[0]:g}, {self.t_span[1]:g}] s, {self.t.size} "
-                            f"saved instants"),
-                ("agents", f"{self.n_agents}" + (f" ({', '.join(map(str, m['robots']))})"
-                                                 if m.get("robots") else ""))]
-        settle = m.get("settle_time")
-        if settle is not None:
-            after = self.t >= settle
-            if after.any():
-                worst = [("worst error after T0", self.error)]
-                if self.estimation_error is not None:
-                    worst.append(("worst estimation error after T0", self.estimation_error))
-                for label, values in worst:
-                    err = values[after]
-                    agent = int(np.unravel_index(np.argmax(err), err.shape)[1]) + 1
-                    rows.append((label, f"{float(np.max(err)):.4g} m (agent {agent}, "
-                                        f"t >= {settle:g} s)"))
-            else:
-                rows.append(("worst error after T0", f"none: the run stopped before "
-                                                     f"T0 = {settle:g} s"))
-        if self.communication is not None:
-            summary = self.communication.summary()
-            parts = [f"{kind}: {100 * summary[kind]['traffic_mean']:.3g} % of the "
-                     f"{summary['rate']:g} Hz stream, {summary[kind]['sent']:.0f} messages "
-                     f"({summary[kind]['lost']:.0f} lost)"
-                     for kind in ("leader", "neighbour") if summary[kind]["channels"]]
-            rows.append(("traffic", "; ".join(parts) or "no channel"))
-        title = html.escape(str(m.get("label", m.get("scenario", "armsync run"))))
-        body = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th>"
-                       f"<td style='text-align:left'>{html.escape(v)}</td></tr>"
-                       for k, v in rows)
-        return f"<div><strong>Result: {title}</strong><table>{body}</table></div>"
+        """A notebook's summary: the :meth:`summary_rows` as a table."""
+        from armsync.result_summary import html_table
+
+        return html_table(self)
 
     def plot(self, what: str = "errors", path=None, **options):
         """The figure ``what`` of this run (:func:`armsync.plots_run.draw`): a matplotlib
@@ -329,140 +380,3 @@ def json_default(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
     return str(value)
-
-
-# CF attributes of the coordinates (every dimension is a coordinate).
-COORDINATE_ATTRS = {
-    "time": {"units": "s", "long_name": "time", "standard_name": "time", "axis": "T"},
-    "agent": {"units": "1", "long_name": "agent (from 1)"},
-    "joint": {"units": "1", "long_name": "joint (from 1)"},
-    "task": {"units": "1", "long_name": "task-space coordinate (from 1)"},
-    "passage": {"units": "1", "long_name": "passage through det J_i = 0 (from 1)"},
-    "law_event": {"units": "1", "long_name": "control-law event (from 1)"},
-    "edge": {"units": "1", "long_name": "edge of the digraph (from 1)"},
-    "work_interval": {"units": "1", "long_name": "work interval of the schedule (from 1)"},
-    "channel": {"units": "1", "long_name": "channel, sender->receiver (leader: x_d)"},
-    "message": {"units": "1", "long_name": "logged message (from 1)"},
-}
-
-
-def _add_passages(result: Result, coords: dict, data: dict) -> None:
-    """The ``passage`` dimension (:attr:`Result.passages`) and ``passage_count``."""
-    p = result.passages
-    coords["passage"] = np.arange(1, len(p) + 1)
-    one = ("passage",)
-
-    def column(key, dtype):
-        return np.array([r[key] for r in p], dtype=dtype)
-
-    data.update(
-        passage_t=(one, column("t", float), {"units": "s", "long_name": "time of a passage "
-                                                                      "through det J_i = 0 "
-                                                                      "while unwatched"}),
-        passage_agent=(one, column("agent", np.int32), {"units": "1",
-                                                        "long_name": "agent (from 1)"}),
-        passage_branch_before=(one, column("branch_before", np.int8),
-                               {"units": "1", "long_name": "sign of det J_i before"}),
-        passage_branch_after=(one, column("branch_after", np.int8),
-                              {"units": "1", "long_name": "sign of det J_i after"}),
-        passage_work=(one, column("work", np.int8), {"units": "1",
-                                                     "long_name": "1 in work time"}),
-        passage_inverse_in_use=(one, column("inverse_in_use", np.int8),
-                                {"units": "1",
-                                 "long_name": "1 if the law used J_i^-1 (watch off)"}),
-    )
-    if result.passage_counts is not None:
-        data["passage_count"] = (("agent",), np.asarray(result.passage_counts, dtype=np.int32),
-                                 {"units": "1", "long_name": "passages through det J_i = 0 "
-                                                             "while unwatched, all of them"})
-
-
-def _add_description(metadata: dict, coords: dict, data: dict) -> None:
-    """What produced the run, from the metadata :func:`armsync.scenario.run.run_metadata`
-    writes (each part only when the metadata have it): the digraph (``edge``), pinned
-    agents and gains k_i, q0 and dq0, the schedule's work intervals."""
-    if "edges" in metadata:
-        edges = np.asarray(metadata["edges"], dtype=np.int32).reshape(-1, 2)
-        coords["edge"] = np.arange(1, edges.shape[0] + 1)
-        data.update(
-            edge_from=(("edge",), edges[:, 0], {"units": "1", "long_name": "sender agent j "
-                                                                           "(from 1)"}),
-            edge_to=(("edge",), edges[:, 1], {"units": "1", "long_name": "receiving agent i "
-                                                                         "(from 1): i hears j"}),
-        )
-        if "edge_weights" in metadata:
-            data["edge_weight"] = (("edge",), np.asarray(metadata["edge_weights"], float),
-                                   {"units": "1", "long_name": "edge weight a_ij"})
-    n = len(coords["agent"])
-    if "pinned" in metadata:
-        pinned = np.zeros(n, np.int8)
-        pinned[np.asarray(metadata["pinned"], dtype=int) - 1] = 1
-        data["pinned"] = (("agent",), pinned, {"units": "1", "long_name": "1 if agent i is "
-                                                                          "pinned (hears x_d)"})
-    if "k" in metadata:
-        data["k"] = (("agent",), np.asarray(metadata["k"], float),
-                     {"units": "N m s/rad", "long_name": "pinning gain k_i (on s_i, eq. (9))"})
-    for key, unit, what in (("q0", "rad", "initial joint angles"),
-                            ("dq0", "rad/s", "initial joint speeds")):
-        if key in metadata:
-            data[key] = (("agent", "joint"), np.asarray(metadata[key], float),
-                         {"units": unit, "long_name": what})
-    if "work_intervals" in metadata:
-        iv = np.asarray(metadata["work_intervals"], float).reshape(-1, 2)
-        coords["work_interval"] = np.arange(1, iv.shape[0] + 1)
-        data.update(
-            work_start=(("work_interval",), iv[:, 0], {"units": "s", "long_name":
-                                                       "start of a work interval (exact)"}),
-            work_end=(("work_interval",), iv[:, 1], {"units": "s", "long_name":
-                                                     "end of a work interval (exact)"}),
-        )
-
-
-def _add_communication(log, coords: dict, data: dict) -> None:
-    """The ``channel`` and ``message`` dimensions of a
-    :class:`armsync.communication.log.CommunicationLog` (into ``coords`` and ``data``)."""
-    channels = log.channels
-    # Fixed-width unicode: h5netcdf writes it as a variable-length string.
-    coords["channel"] = np.array([c.name for c in channels], dtype=str)
-    coords["message"] = np.arange(1, len(log.messages["sent"]) + 1)
-    ch, msg = ("channel",), ("message",)
-    rate = f"{log.rate:g} Hz"
-    data.update(
-        channel_kind=(ch, np.array([c.kind for c in channels], dtype=str),
-                      {"units": "1", "long_name": "leader (x_d) or neighbour (s_j)"}),
-        channel_sender=(ch, np.array([c.sender for c in channels], dtype=np.int32),
-                        {"units": "1", "long_name": "sender: 0 the leader, agents from 1"}),
-        channel_receiver=(ch, np.array([c.receiver for c in channels], dtype=np.int32),
-                          {"units": "1", "long_name": "receiving agent (from 1)"}),
-        channel_payload=(ch, np.array([c.payload for c in channels], dtype=np.int32),
-                         {"units": "1", "long_name": "numbers per message, time stamp "
-                                                     "excluded"}),
-        channel_sent=(ch, np.asarray(log.sent, dtype=float),
-                      {"units": "1", "long_name": "messages sent (a streamed second counts "
-                                                  f"as the reference rate, {rate})"}),
-        channel_delivered=(ch, np.asarray(log.delivered, dtype=float),
-                           {"units": "1", "long_name": "messages delivered"}),
-        channel_lost=(ch, np.asarray(log.lost, dtype=float),
-                      {"units": "1", "long_name": "messages lost"}),
-        channel_streamed_s=(ch, np.asarray(log.streamed, dtype=float),
-                            {"units": "s", "long_name": "time streamed continuously"}),
-        channel_bytes=(ch, np.asarray(log.bytes, dtype=float),
-                       {"units": "bytes", "long_name": "bytes sent (payload and time stamp, "
-                                                       "8 bytes a number)"}),
-        channel_traffic=(ch, np.asarray(log.traffic, dtype=float),
-                         {"units": "1", "long_name": f"messages as a share of the reference "
-                                                     f"stream at {rate}"}),
-        message_channel=(msg, np.asarray(log.messages["channel"], dtype=np.int32),
-                         {"units": "1", "long_name": "index (from 0) into the channel "
-                                                     "dimension"}),
-        message_sent=(msg, np.asarray(log.messages["sent"], dtype=float),
-                      {"units": "s", "long_name": "send time"}),
-        message_arrived=(msg, np.asarray(log.messages["arrived"], dtype=float),
-                         {"units": "s", "long_name": "arrival time (NaN: lost; inf: in "
-                                                     "flight at the end)"}),
-    )
-    if log.min_interval is not None:
-        data["channel_min_interval"] = (ch, np.asarray(log.min_interval, dtype=float),
-                                        {"units": "s", "long_name": "least time between "
-                                                                    "messages its rule allows "
-                                                                    "(NaN: none)"})

@@ -18,7 +18,8 @@ from armsync.communication.log import Channel, CommunicationLog
 from armsync.errors import ArmsyncError
 from armsync.result import Result, Status, json_default
 
-__all__ = ["load_result", "mat_contents", "result_dataframe", "scenario_from_result"]
+__all__ = ["column_units", "load_result", "mat_contents", "read_result_csv", "result_dataframe",
+           "scenario_from_result"]
 
 RESULT_FILE = "result.nc"
 # What every armsync result.nc has (a file without them is something else).
@@ -170,7 +171,19 @@ def result_dataframe(result: Result, *, wide: bool = False):
     Long (``wide=False``): one row per (time, agent), columns ``t, agent, x_1..x_m,
     xd_1..xd_m, error, work`` (work 1/0). Wide: one row per saved instant, columns ``t,
     work, xd_1..xd_m`` then per agent i ``x_i_k`` (k = 1..m), ``q_i_j``, ``dq_i_j``,
-    ``u_i_j``, ``coupling_i_j`` (j = 1..n) and ``error_i``. Units: s, m, rad, rad/s, N m.
+    ``u_i_j``, ``coupling_i_j`` (j = 1..n) and ``error_i``.
+
+    A pose task (task coordinates in m and rad, :attr:`Result.task_units`) has, after
+    ``error`` (``error_i``), ``error_position`` and ``error_orientation``
+    (``error_position_i``, ``error_orientation_i``): ||x_p - x_d,p|| [m] and ||x_o -
+    x_d,o|| [rad] (:attr:`Result.error_position`); its ``error`` mixes both.
+
+    Units, per column, in ``table.attrs["units"]`` (column -> unit; :func:`column_units`):
+    t s; work and agent 1; x_k, xd_k, reference_k the task coordinate's unit (m or rad);
+    q_i_j m or rad, dq_i_j m/s or rad/s, u_i_j and coupling_i_j N or N m, by the joint's
+    type (:attr:`Result.joint_units`); error and estimation_error m (``mixed`` for the
+    error of a pose task); error_position m; error_orientation rad. The CSV files write
+    them in the header, ``name [unit]`` (:meth:`Result.save_csv`).
 
     A run with a per-agent reference (:attr:`Result.reference`, the x_d,i = C w_i each
     agent tracks) has, beside the task-space signals, ``reference_1..reference_m`` after
@@ -184,6 +197,8 @@ def result_dataframe(result: Result, *, wide: bool = False):
     m = result.x.shape[-1]
     err = result.error
     reference, estimation = result.reference, result.estimation_error
+    split = None if result.error_position is None else (result.error_position,
+                                                        result.error_orientation)
     work = result.work.astype(np.int8)
     if not wide:
         columns = {"t": np.repeat(result.t, n_agents),
@@ -196,10 +211,13 @@ def result_dataframe(result: Result, *, wide: bool = False):
             for k in range(m):
                 columns[f"reference_{k + 1}"] = reference[:, :, k].reshape(-1)
         columns["error"] = err.reshape(-1)
+        if split is not None:
+            columns["error_position"] = split[0].reshape(-1)
+            columns["error_orientation"] = split[1].reshape(-1)
         if estimation is not None:
             columns["estimation_error"] = estimation.reshape(-1)
         columns["work"] = np.repeat(work, n_agents)
-        return pd.DataFrame(columns)
+        return _with_units(pd.DataFrame(columns), result)
     columns = {"t": result.t, "work": work}
     for k in range(m):
         columns[f"xd_{k + 1}"] = result.xd[:, k]
@@ -214,9 +232,55 @@ def result_dataframe(result: Result, *, wide: bool = False):
             for j in range(n_dof):
                 columns[f"{name}_{i + 1}_{j + 1}"] = values[:, i, j]
         columns[f"error_{i + 1}"] = err[:, i]
+        if split is not None:
+            columns[f"error_position_{i + 1}"] = split[0][:, i]
+            columns[f"error_orientation_{i + 1}"] = split[1][:, i]
         if estimation is not None:
             columns[f"estimation_error_{i + 1}"] = estimation[:, i]
-    return pd.DataFrame(columns)
+    return _with_units(pd.DataFrame(columns), result)
+
+
+def read_result_csv(path):
+    """A CSV written by :meth:`Result.save_csv` as the DataFrame it was written from:
+    headers ``name [unit]`` become ``name``, the units go to ``table.attrs["units"]``."""
+    import pandas as pd
+
+    table = pd.read_csv(path)
+    names, units = {}, {}
+    for header in table.columns:
+        name, bracket, unit = header.partition(" [")
+        names[header] = name
+        if bracket:
+            units[name] = unit[:-1] if unit.endswith("]") else unit
+    table = table.rename(columns=names)
+    table.attrs["units"] = units
+    return table
+
+
+def column_units(column: str, result: Result) -> str:
+    """The unit of a column of :func:`result_dataframe` (see there)."""
+    from armsync.units import MIXED, JOINT_SIGNAL_UNITS, common_unit
+
+    name, *index = column.split("_")
+    while index and not index[0].isdigit():  # error_position, estimation_error, ...
+        name, index = f"{name}_{index[0]}", index[1:]
+    index = [int(k) - 1 for k in index]
+    if name == "t":
+        return "s"
+    if name in ("work", "agent"):
+        return "1"
+    if name in ("x", "xd", "reference"):
+        return result.task_units[index[-1]]
+    if name in ("q", "dq", "u", "coupling"):
+        return JOINT_SIGNAL_UNITS[result.joint_units[index[0]][index[1]]][name]
+    if name == "error":
+        return MIXED if common_unit(result.task_units) == MIXED else "m"
+    return {"error_orientation": "rad"}.get(name, "m")
+
+
+def _with_units(table, result: Result):
+    table.attrs["units"] = {column: column_units(column, result) for column in table.columns}
+    return table
 
 
 def mat_contents(result: Result) -> dict:

@@ -35,7 +35,7 @@ from armsync.engine.options import SAVE_MODES, SolverOptions
 from armsync.engine.single import (initial_law_state, passage_records, resolve_method,
                                    save_times, singular_start, solver_record)
 from armsync.engine.solve import compile_once, compiled_solver, save_window
-from armsync.engine.status import TIE, diagnosis_dict, status_of
+from armsync.engine.status import TIE, diagnosis_dict, measure_name, status_of
 from armsync.errors import SimulationError
 from armsync.result import Status
 from armsync.schedules import Schedule
@@ -187,7 +187,8 @@ def simulate_batch(
         law = _with(control, lawb, [jnp.asarray(v[r]) for v in lawb.values()])
         for i, manip in singular_start(network, law, work0, q0b[r], solver, control.jacobian_inverse):
             raise SimulationError(f"run {r + 1}, agent {i + 1} starts singular where the law "
-                                  f"uses its J^-1: |det J| = {manip:.3g} <= threshold "
+                                  f"uses its J^-1: {measure_name(solver.singular_length)} = "
+                                  f"{manip:.3g} <= threshold "
                                   f"{solver.singular_threshold or 0:g}")
     ts = save_times(t0, t1, save_dt)
     stateful = control.state_size(network) > 0
@@ -341,7 +342,7 @@ def _segment_ends(starts, ends, t0, t1):
     return np.stack(rows)
 
 
-def _problems(network, control, desired, laws):
+def _problems(network, control, desired, laws, singular_length=1.0):
     """One Problem with a leading run axis on every per-run leaf, and its vmap axes."""
     lawb, pb, sb, eb = laws
     # Every VARIABLE parameter is on the run axis, varied or not: one structure (and one
@@ -349,7 +350,7 @@ def _problems(network, control, desired, laws):
     ctl = _with(control, lawb, [jnp.asarray(v) for v in lawb.values()])
     des = eqx.tree_at(lambda d: d.params, desired, jnp.asarray(pb))
     problem = Problem(network=network, control=ctl, desired=des, starts=jnp.asarray(sb),
-                      ends=jnp.asarray(eb))
+                      ends=jnp.asarray(eb), singular_length=float(singular_length))
     axes = jax.tree_util.tree_map(lambda _: None, problem)
     batched = [f"control.{n}" for n in lawb] + ["desired.params", "starts", "ends"]
     axes = _with(axes, batched, (0,) * len(batched), is_leaf=lambda x: x is None)
@@ -394,7 +395,7 @@ def _stacked_statuses(statuses, diag, solver):
 
 
 def _solve_vmap(network, control, desired, solver, ts, v0, laws, seg_ends, save):
-    problem, axes = _problems(network, control, desired, laws)
+    problem, axes = _problems(network, control, desired, laws, solver.singular_length)
     solve = compiled_solver(solver.setup(), save, save_window(ts, seg_ends))
     in_axes = (axes, 0, None, 0, None)
     batched = jax.jit(jax.vmap(solve, in_axes=in_axes))
@@ -444,7 +445,8 @@ def _solve_stacked(network, control, desired, solver, ts, v0, laws, seg_ends, sa
                             for name, v in lawb.items()])
     des = eqx.tree_at(lambda dd: dd.params, desired, jnp.asarray(pb[0]))
     problem = Problem(network=Network(arms=arms, coupling=coupling), control=ctl, desired=des,
-                      starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]))
+                      starts=jnp.asarray(sb[0]), ends=jnp.asarray(eb[0]),
+                      singular_length=float(solver.singular_length))
     q, dq, effort = unflatten(jnp.asarray(v0), n, d)
     big = flatten((q.reshape(b * n, d), dq.reshape(b * n, d), effort.reshape(b * n)))
     stacked = dataclasses.replace(solver, error_norm="max")

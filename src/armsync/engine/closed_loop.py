@@ -47,6 +47,9 @@ class Problem(eqx.Module):
     desired: eqx.Module
     starts: jnp.ndarray
     ends: jnp.ndarray
+    # L [m] of the singular watch's scaled Jacobian (:func:`jacobian_measure`); static, so
+    # the default 1 m compiles to the plain det J and a change recompiles.
+    singular_length: float = eqx.field(static=True, default=1.0)
 
 
 class Segment(eqx.Module):
@@ -69,24 +72,50 @@ class Segment(eqx.Module):
     limits: eqx.Module | None = None
 
 
-def jacobian_measure(jac):
-    """det J (signed) for a square J; sqrt(det J J^T) >= 0 for a redundant arm; J as rows."""
+def jacobian_measure(jac, arms=None, length: float = 1.0):
+    """The singular watch's measure of J (rows): det J_s (signed) for a square J,
+    sqrt(|det(J_s J_s^T)|) >= 0 for a redundant arm (m < n), of the dimensionless scaled
+    Jacobian
+
+        J_s = S_x^{-1} J S_q,   S_x = diag(L or 1),  S_q = diag(L or 1),
+
+    with L for a task coordinate in m and 1 for one in rad
+    (:meth:`~armsync.robots.base.AbstractArm.task_units`), L for a prismatic joint and 1 for
+    a revolute one (:meth:`~armsync.robots.base.AbstractArm.prismatic_joints`).
+    ``length`` is L [m] (``solver.singular_length``), a Python float; ``arms`` the model
+    (needed when L != 1). With L = 1 m, J_s equals J entry for entry in SI units and no
+    arithmetic is done (so |det J_s| is the old |det J| bit for bit)."""
+    if length != 1.0:
+        jac = scaled_jacobian_rows(jac, arms, length)
     m, n = len(jac), len(jac[0])
     if m == n:
         return det_rows(jac)
     return jnp.sqrt(jnp.abs(det_rows(gram_rows(jac))))
 
 
-def jacobian_measures(arms, q):
-    """(..., N) measure of every agent at joint angles ``q`` of shape (..., N, n)."""
-    return jacobian_measure(arms.kinematics_rows([q[..., a] for a in range(q.shape[-1])])[1])
+def scaled_jacobian_rows(jac, arms, length: float):
+    """J_s = S_x^{-1} J S_q on rows (see :func:`jacobian_measure`): a row of a position
+    coordinate divided by L, a column of a prismatic joint multiplied by L."""
+    rows = [1.0 / length if unit == "m" else 1.0 for unit in arms.task_units()]
+    prismatic = arms.prismatic_joints()
+    cols = [1.0 + (length - 1.0) * prismatic[..., j] for j in range(len(jac[0]))]
+    return [[entry * rows[r] * cols[j] for j, entry in enumerate(row)]
+            for r, row in enumerate(jac)]
+
+
+def jacobian_measures(arms, q, length: float = 1.0):
+    """(..., N) measure of every agent at joint angles ``q`` of shape (..., N, n)
+    (:func:`jacobian_measure` with L = ``length`` [m])."""
+    return jacobian_measure(arms.kinematics_rows([q[..., a] for a in range(q.shape[-1])])[1],
+                            arms, length)
 
 
 def flat_measures(problem: Problem, v):
     """(N,) signed measure of every agent at the flat state ``v``."""
     n_agents, n_dof = problem.network.n_agents, problem.network.n_dof
     q = state_rows(v, n_agents, n_dof)[0]
-    return jacobian_measure(problem.network.arms.kinematics_rows(q)[1])
+    arms = problem.network.arms
+    return jacobian_measure(arms.kinematics_rows(q)[1], arms, problem.singular_length)
 
 
 def desired_state(desired, t):
@@ -133,7 +162,9 @@ def closed_loop_rows(t, q, dq, problem: Problem, work=None, unit=None, law_state
     ddq = solve_spd_rows(mass, forces)
     effort = sum(uj**2 for uj in u)
     signals = dict(x=x, dx=dx, xd=xd, dxd=dxd, u=u, coupling=tau_c, s=s, ddq=ddq,
-                   manip=jnp.abs(jacobian_measure(jac)), work=work, inputs=inputs)
+                   manip=jnp.abs(jacobian_measure(jac, network.arms,
+                                                  problem.singular_length)),
+                   work=work, inputs=inputs)
     reference = problem.control.reference(inputs, law_state)
     if reference is not None:  # the x_d each agent tracks, where it is not the leader's
         signals["reference"] = reference
@@ -208,4 +239,5 @@ def metric_signals(t, v, problem: Problem):
     x, jac = problem.network.arms.kinematics_rows(q)
     xd = problem.desired.position(t)
     err = jnp.sqrt(sum((x[i] - xd[i]) ** 2 for i in range(len(x))))
-    return err, jnp.abs(jacobian_measure(jac)), effort
+    return err, jnp.abs(jacobian_measure(jac, problem.network.arms,
+                                         problem.singular_length)), effort

@@ -64,9 +64,18 @@ class SolverOptions:
         dt0: first step [s] (None: Hairer's starting-step estimate, two evaluations of the
             field; see :mod:`armsync._initial_step`).
         max_steps: step budget of the whole run; when spent it stops with ``max_steps``.
-        singular_threshold: stop with status ``singular`` when |det J_i| (in m^n;
-            sqrt(det J J^T) for redundant arms) of an agent whose J_i^{-1} the law uses
-            falls to this, or det J_i changes sign. None disables the watch.
+        singular_threshold: stop with status ``singular`` when |det J_s,i| of an agent
+            whose J_i^{-1} the law uses falls to this, or det J_i changes sign. None
+            disables the watch. J_s = S_x^{-1} J S_q is J made dimensionless with the length
+            ``singular_length`` L: rows of position coordinates divided by L, columns of
+            prismatic joints multiplied by L (angles and revolute joints as they are);
+            sqrt(det(J_s J_s^T)) for a redundant arm
+            (:func:`armsync.engine.closed_loop.jacobian_measure`). The threshold is a pure
+            number. With L = 1 m it equals |det J| in SI units (m^2 for the planar 2-link
+            position task, m^3 for a 3-joint 3-D position task).
+        singular_length: L [m] > 0 of the scaled Jacobian above (default 1 m). An arm's
+            characteristic length (its reach) makes one threshold mean the same for arms of
+            any size; the saved ``manipulability`` is the same |det J_s|.
         speed_limit: stop with status ``diverged`` when a joint speed is at or above this
             [rad/s] (a level, from t0 on), or the state or the acceleration is not finite.
         desired_limit: stop with status ``desired`` when a component of x_d, x_d' or x_d''
@@ -85,6 +94,7 @@ class SolverOptions:
     dt0: float | None = None
     max_steps: int = 2_000_000
     singular_threshold: float | None = 1e-3
+    singular_length: float = 1.0
     speed_limit: float = 1e4
     desired_limit: float = 1e6
     # A legitimate step of these closed loops is at least ~1e-7 s (stiff gains k/M ~ 1e4
@@ -102,7 +112,8 @@ class SolverOptions:
             raise SimulationError(
                 f"solver.method = {self.method!r}: expected one of {', '.join(METHODS)}"
             )
-        for name in ("rtol", "atol", "speed_limit", "desired_limit", "dt_min"):
+        for name in ("rtol", "atol", "speed_limit", "desired_limit", "dt_min",
+                     "singular_length"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and np.isfinite(v)
                                            and v > 0):

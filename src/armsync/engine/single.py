@@ -19,7 +19,7 @@ from armsync.engine.layout import flatten, law_state_of, unflatten
 from armsync.engine.options import AUTO, SAVE_MODES, SolverOptions
 from armsync.engine.progress import progress_bar
 from armsync.engine.solve import compile_once, compiled_solver, save_window
-from armsync.engine.status import diagnosis_dict, status_of
+from armsync.engine.status import diagnosis_dict, measure_name, status_of
 from armsync.engine.stiffness import MethodChoice, choose_method
 from armsync.errors import SimulationError
 from armsync.result import Result
@@ -50,10 +50,12 @@ def segment_ends(schedule: Schedule, t0: float, t1: float) -> np.ndarray:
 
 def singular_start(network: Network, control: AbstractLaw, work0: float, q0,
                    options: SolverOptions, inverse: str) -> list[tuple[int, float]]:
-    """Agents (0-based, with |det J|) whose J^{-1} the law uses at t0 (work flag ``work0``)
-    at a singular configuration: |det J| at or below the watch's threshold, or exactly 0
-    for the exact inverse. A run from there would stop (or divide by zero) at once."""
-    manip = np.abs(np.asarray(jacobian_measures(network.arms, jnp.asarray(q0))))
+    """Agents (0-based, with |det J_s|) whose J^{-1} the law uses at t0 (work flag
+    ``work0``) at a singular configuration: |det J_s| (the watch's measure, with L =
+    ``options.singular_length``) at or below the watch's threshold, or exactly 0 for the
+    exact inverse. A run from there would stop (or divide by zero) at once."""
+    manip = np.abs(np.asarray(jacobian_measures(network.arms, jnp.asarray(q0),
+                                                options.singular_length)))
     in_use = np.asarray(control.inverse_in_use(jnp.asarray(work0), network.coupling))
     th = options.singular_threshold or 0.0
     bad = in_use & (((th > 0) & (manip <= th)) | ((inverse == "exact") & (manip == 0.0)))
@@ -153,12 +155,13 @@ def simulate(
     for i, manip in singular_start(network, control, first_work_flag(schedule, t0, seg_ends), q0,
                                    solver, control.jacobian_inverse):
         raise SimulationError(
-            f"agents[{i + 1}] starts singular where the law uses its J^-1: |det J| = "
-            f"{manip:.3g} <= threshold {solver.singular_threshold or 0:g}; choose another "
+            f"agents[{i + 1}] starts singular where the law uses its J^-1: "
+            f"{measure_name(solver.singular_length)} = {manip:.3g} <= threshold "
+            f"{solver.singular_threshold or 0:g}; choose another "
             "initial configuration")
     ts = save_times(t0, t1, save_dt)
     problem = Problem(network=network, control=control, desired=desired, starts=starts,
-                      ends=ends)
+                      ends=ends, singular_length=float(solver.singular_length))
     v0 = flatten((jnp.asarray(q0), jnp.asarray(dq0), jnp.zeros(n_agents)),
                  initial_law_state(problem, t0, q0, dq0))
     start = time.perf_counter()
@@ -226,7 +229,7 @@ def simulate(
         solver=solver_record(solver, choice),
         stats=stats,
         timings=timings,
-        metadata=dict(metadata or {}, save=save),
+        metadata=dict(metadata or {}, save=save, **units_of(network.arms)),
         passages=passage_records(log, refine_passages(log, network.arms), t_end),
         passage_counts=np.asarray(log.counts),
         law_events=law_event_times(event_times, stats["num_logged_events"], t_end),
@@ -240,6 +243,12 @@ def simulate(
             desired=desired, t1=t1)),
         **series,
     )
+
+
+def units_of(arms) -> dict:
+    """``joint_units`` ("rad"/"m" per agent and joint) and ``task_units`` ("m"/"rad" per
+    task coordinate) of the network's arms, for the result's metadata (:mod:`armsync.units`)."""
+    return dict(joint_units=arms.joint_units(), task_units=list(arms.task_units()))
 
 
 def initial_law_state(problem: Problem, t0: float, q0, dq0) -> jnp.ndarray | None:

@@ -114,6 +114,12 @@ def _desired(diag, options, *, t, expressions=None, **_):
                              f"at t = {t:.6g} s", t=t)
 
 
+def measure_name(length: float) -> str:
+    """The watch's measure in messages: "|det J|" with L = 1 m (where |det J_s| is |det J|
+    in SI units), "|det J_s| (L = ... m)" otherwise."""
+    return "|det J|" if length == 1.0 else f"|det J_s| (L = {length:g} m)"
+
+
 def _singular(diag, options, *, t, inverse, **_):
     th = options.singular_threshold
     det, sign = np.asarray(diag["det"]), np.asarray(diag["sign"])
@@ -121,11 +127,12 @@ def _singular(diag, options, *, t, inverse, **_):
     per_agent = np.where(watched, sign * det / th - 1.0, np.inf)
     agent = int(np.argmin(per_agent))
     when = "work time" if float(diag["work"]) > 0 else "rest time"
+    measure = measure_name(options.singular_length)
     if per_agent[agent] < -1e-6:
-        what = (f"|det J| = {abs(det[agent]):.3g} is below the threshold {th:g} at "
+        what = (f"{measure} = {abs(det[agent]):.3g} is below the threshold {th:g} at "
                 f"t = {t:.6g} s, where the law takes up its J^-1 ({when})")
     else:
-        what = (f"|det J| fell to the threshold {th:g} at t = {t:.6g} s while the law uses "
-                f"its J^-1 ({when})")
+        what = (f"{measure} fell to the threshold {th:g} at t = {t:.6g} s while the law "
+                f"uses its J^-1 ({when})")
     hint = ("; try the damped inverse" if inverse == "exact" else f" ({inverse} inverse)")
     return Status("singular", f"agent {agent + 1}: {what}{hint}", t=t, agent=agent + 1)

@@ -119,6 +119,28 @@ class AbstractArm(eqx.Module):
         """The task space in words, for reports."""
         return f"{self.task_dim}-D"
 
+    def task_units(self) -> tuple[str, ...]:
+        """The unit of each task coordinate, ``"m"`` (a position) or ``"rad"`` (an
+        angle), m entries (static: it depends on the task only). Default: every coordinate
+        a position; a model whose task has angles says which."""
+        return ("m",) * self.task_dim
+
+    def prismatic_joints(self):
+        """1.0 for a prismatic joint (its coordinate in m), 0.0 for a revolute one (rad):
+        shape (n,), or (N, n) for stacked arms. Traceable. Default: every joint revolute
+        (the planar arms); a model with sliding joints says which."""
+        return jnp.zeros(self.n_dof)
+
+    def joint_units(self) -> list:
+        """``"rad"`` or ``"m"`` per joint (:meth:`prismatic_joints`): a list of n for one
+        arm, N such lists for stacked arms. The joint speeds are then rad/s or m/s, the
+        joint torques N m or forces N (:data:`armsync.units.JOINT_SIGNAL_UNITS`)."""
+        import numpy as np
+
+        flags = np.broadcast_to(np.asarray(self.prismatic_joints(), dtype=float),
+                                (*self.batch_shape, self.n_dof))
+        return np.where(flags > 0, "m", "rad").tolist()
+
     def task_difference(self, x, y):
         """x - y in the task space, angles wrapped where the task has any (for residuals of
         inverse kinematics; the laws use the plain difference, as eq. (6) does)."""

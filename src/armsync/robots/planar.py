@@ -95,6 +95,10 @@ class PlanarArm(AbstractArm):
     def task_name(self) -> str:
         return self.task
 
+    def task_units(self) -> tuple[str, ...]:
+        """("m", "m") for ``"position"``, ("m", "m", "rad") for ``"pose"`` (x, y, phi)."""
+        return ("m", "m", "rad") if self.task == "pose" else ("m", "m")
+
     def task_difference(self, x, y):
         """x - y, the orientation phi_n of the "pose" task wrapped into [-pi, pi)."""
         d = x - y

@@ -211,6 +211,16 @@ class UrdfArm(AbstractArm):
     def task_name(self) -> str:
         return self.task
 
+    def task_units(self) -> tuple[str, ...]:
+        """Per task coordinate: "m" for the tool point's (x, y, z) or (x, y), "rad" for
+        the three exponential coordinates phi of the ``"pose"`` task."""
+        return ("m",) * 3 + ("rad",) * 3 if self.task == "pose" else ("m",) * TASKS[self.task]
+
+    def prismatic_joints(self):
+        """(n,) (or (N, n) stacked) 1.0 for a URDF ``prismatic`` joint [m], 0.0 for a
+        ``revolute`` or ``continuous`` one [rad]."""
+        return self.prismatic
+
     def joint_box(self):
         """(lower, upper) per joint for searches over the joint space: the URDF limits, and
         [-pi, pi) for a revolute joint without limits."""

@@ -42,7 +42,8 @@ DESIRED_KINDS = ("expressions", "exosystem")
 CONTROL_KEYS = {"law", "lambda", "c", "k", "pinned", "pin_count", "inverse", "damping",
                 "sliding"}
 SOLVER_KEYS = {"method", "rtol", "atol", "dt0", "max_steps", "singular_threshold",
-               "speed_limit", "desired_limit", "dt_min", "error_norm", "event_log"}
+               "singular_length", "speed_limit", "desired_limit", "dt_min", "error_norm",
+               "event_log"}
 SIMULATION_KEYS = {"t0", "t1"}
 OUTPUT_KEYS = {"save_dt", "settle_time", "csv", "save"}
 DESIGN_KEYS = {"eps", "xi1", "xi2", "rho", "printed_bounds", "printed"}
@@ -352,6 +353,8 @@ def parse_solver(data, inverse: str) -> SolverOptions:
     th = read_number(s, "singular_threshold", "solver",
                      default=default_threshold(inverse) or 0.0, ge=0)
     kwargs["singular_threshold"] = th if th > 0 else None
+    kwargs["singular_length"] = read_number(s, "singular_length", "solver",
+                                            default=defaults.singular_length, gt=0)
     return SolverOptions(**kwargs)
 
 

@@ -81,7 +81,8 @@ def _errors_from_states(scenario: Scenario, batch, variation: Variation):
         x = jax.vmap(lambda qt: jax.vmap(lambda arm, qi: arm.position(qi))(arms, qt))(q)
         d = eqx.tree_at(lambda tr: tr.params, desired, params)
         xd = jax.vmap(d.position)(t)
-        det = jax.vmap(lambda qt: jnp.abs(jacobian_measures(arms, qt)))(q)
+        det = jax.vmap(lambda qt: jnp.abs(jacobian_measures(
+            arms, qt, scenario.solver.singular_length)))(q)
         return jnp.linalg.norm(x - xd[:, None, :], axis=-1), det
 
     err, det = jax.jit(jax.vmap(per_run))(jnp.nan_to_num(jnp.asarray(batch.q)),

@@ -139,10 +139,12 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
 
 
 def _redraw_singular(scenario, varies, q0, rng) -> int:
-    """Redraw random initial angles whose |det J| is within START_MARGIN of the threshold."""
+    """Redraw random initial angles whose |det J_s| (the watch's measure,
+    :func:`armsync.engine.jacobian_measures`) is within START_MARGIN of the threshold."""
     th = (scenario.solver.singular_threshold or 1e-3) * START_MARGIN
     arms = build_network(scenario).arms
-    measure = jax.jit(jax.vmap(lambda q: jnp.abs(jacobian_measures(arms, q))))
+    length = scenario.solver.singular_length
+    measure = jax.jit(jax.vmap(lambda q: jnp.abs(jacobian_measures(arms, q, length))))
     redrawn = 0
     q_varies = [v for v in varies if _draws_q0(v)]
     for _ in range(100):
