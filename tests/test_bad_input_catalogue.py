@@ -195,6 +195,24 @@ CATALOGUE = [
     ("run urdf-nan.toml --out o", "joint 'joint2' <origin xyz>[1] = nan"),
     ("show urdf-inf-mass.toml", "robots.arm_a (urdf-inf-mass.urdf): link 'link2' "
                                 "<inertial><mass value> = inf: expected a finite number"),
+    # --- issue 27 item 11: robots ---------------------------------------------------------
+    ("show planar-2000.toml", "robots.arm_a.link_lengths has 2000 entries: armsync models "
+                              "arms of at most 100 links"),
+    ("show urdf-10000.toml", "robots.arm_a (urdf-10000.urdf): the file has 10000 <joint> "
+                             "elements; armsync reads URDF files of at most 1000 joints"),
+    ("show urdf-joint-rpy.toml", "robots.arm_a (urdf-joint-rpy.urdf): joint 'joint2' "
+                                 "<origin rpy>[1] = inf: expected a finite number"),
+    ("show urdf-inertial-origin.toml", "robots.arm_a (urdf-inertial-origin.urdf): link "
+                                       "'link2' <inertial><origin xyz>[2] = nan: expected a "
+                                       "finite number"),
+    ("run urdf-inertial-origin.toml --out o", "<inertial><origin xyz>[2] = nan"),
+    ("show urdf-prismatic.toml", "robots.arm_a (urdf-prismatic.urdf): prismatic joint "
+                                 "'joint2' has no <limit>; expected <limit lower=... "
+                                 "upper=...> [m]"),
+    ("show urdf-two-leaves.toml", "robots.arm_a.tip is not set and the links fixed to 'link2' "
+                                  "(the last moving link) end in 2 leaves, so the tool link "
+                                  "is ambiguous; set robots.arm_a.tip to one of 'link2', "
+                                  "'camera', 'tool'"),
 ]
 
 def can_create_in(folder: Path) -> bool:
@@ -276,6 +294,7 @@ def workspace(tmp_path_factory) -> Path:
             ("big-mu", export_toml(load_scenario("obs-event")), "mu = 8.0", "mu = 1e308")]:
         (root / f"{name}.toml").write_text(edited(text, old, new, first=True))
     urdf_files(root, fig4)
+    robot_files(root, fig4)
     return root
 
 
@@ -316,6 +335,36 @@ def urdf_files(root: Path, fig4: str):
                        ("link", "urdf-link.urdf"), ("f01", "urdf-f01.urdf"),
                        ("nan", "urdf-nan.urdf"), ("inf-mass", "urdf-inf-mass.urdf")]:
         (root / f"urdf-{name}.toml").write_text(urdf_scenario(fig4, urdf))
+
+
+def robot_files(root: Path, fig4: str):
+    """Issue 27 item 11: a 2,000-link planar arm, a URDF chain of 10,000 moving links, an
+    infinite joint rpy, a NaN inertial origin, a prismatic joint without limits and a last
+    moving link with two fixed leaves (no tip given); one scenario each."""
+    many = ", ".join(["0.01"] * 2000)
+    (root / "planar-2000.toml").write_text(edited(fig4, "link_lengths = [1.5, 1.2]",
+                                                  f"link_lengths = [{many}]"))
+    body = ('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" '
+            'ixz="0" iyz="0"/></inertial>')
+    chain = "".join(f'<link name="l{k}">{body}</link><joint name="j{k}" type="continuous">'
+                    f'<parent link="l{k - 1}"/><child link="l{k}"/><origin xyz="0.01 0 0"/>'
+                    '<axis xyz="0 0 1"/></joint>' for k in range(1, 10_001))
+    (root / "urdf-10000.urdf").write_text(f'<robot name="long"><link name="l0"/>{chain}</robot>')
+    paper = shipped_urdf("paper-2link").read_text()
+    joint2 = '<origin xyz="1.5 0 0" rpy="0 0 0"/>'
+    files = {
+        "joint-rpy": edited(paper, joint2, '<origin xyz="1.5 0 0" rpy="inf 0 0"/>'),
+        "inertial-origin": edited(paper, '<origin xyz="0.5 0 0" rpy="0 0 0"/>',
+                                  '<origin xyz="0.5 nan 0" rpy="0 0 0"/>'),
+        "prismatic": edited(paper, '<joint name="joint2" type="continuous">',
+                            '<joint name="joint2" type="prismatic">'),
+        "two-leaves": edited(paper, "</robot>", '<link name="camera"/><joint name="cam" '
+                             'type="fixed"><parent link="link2"/><child link="camera"/>'
+                             '<origin xyz="0.5 0.04 0"/></joint></robot>')}
+    for name, text in files.items():
+        (root / f"urdf-{name}.urdf").write_text(text)
+    for name in ("10000", *files):
+        (root / f"urdf-{name}.toml").write_text(urdf_scenario(fig4, f"urdf-{name}.urdf"))
 
 
 def run_cli(argv: list[str], capsys) -> tuple[int, str]:
