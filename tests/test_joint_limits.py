@@ -40,3 +40,45 @@ def test_a_start_outside_the_limits_is_reported_at_t0():
     q = np.full((3, 1, 1), 5.0)
     found = joint_limit_crossings(t, q, np.zeros((1, 1)), np.ones((1, 1)))
     assert found[0]["t"] == 2.0 and found[0]["limit"] == "upper"
+
+
+# --- placed on the solver's values: a run crossing its limit -------------------------------
+# Measured: the crossing of the RP arm's slide at 0.01 s saving is 2.0e-9 s from the one of
+# the same run saved every 1e-5 s (where the interpolant's error, h^4, is 1e-12 smaller);
+# linear interpolation was 3.2e-6 s off. 1e-8 s leaves margin and still fails the latter.
+HERMITE_TOL = 1e-8
+
+
+def rp_limit_table(path, save_dt):
+    """One RP arm (tests/test_units.py) whose slide (upper limit 0.3 m) is pulled out by
+    x_d on a circle of radius 0.85 m: it crosses at about 0.1886 s."""
+    return {"name": "rp-limit", "robots": {"rp": {"kind": "urdf", "path": str(path),
+                                                  "task": "planar"}},
+            "agents": [{"robot": "rp", "q0": [0.0, 0.25]}], "graph": {"edges": []},
+            "desired": {"x": ["0.85*cos(t)", "0.85*sin(t)"]},
+            "control": {"law": "continuous", "lambda": 5, "c": 5, "k": 20, "pinned": [1]},
+            "simulation": {"t1": 0.3}, "output": {"save_dt": save_dt}}
+
+
+def test_a_crossing_is_placed_on_the_solver_values_to_1e_8_s(tmp_path):
+    from test_units import RP_URDF
+
+    from armsync.scenario import scenario_from_dict
+    from armsync.scenario.run import run_scenario
+
+    (tmp_path / "rp.urdf").write_text(RP_URDF)
+    coarse, fine = (run_scenario(scenario_from_dict(rp_limit_table(tmp_path / "rp.urdf", dt)))
+                    for dt in (0.01, 1e-5))
+    (got,), (reference,) = coarse.joint_limits, fine.joint_limits
+    assert (got["joint"], got["name"], got["limit"]) == (2, "slide", "upper")
+    assert 0.18 < reference["t"] < 0.19
+    assert abs(got["t"] - reference["t"]) < HERMITE_TOL
+
+
+def test_hermite_crossing_is_exact_for_a_cubic():
+    """q(t) = t^3 on [0, 1] with its own speeds: the interpolant is q itself, and 0.3 is
+    reached at 0.3^(1/3)."""
+    from armsync.joint_limits import hermite_crossing
+
+    assert abs(hermite_crossing(0.0, 1.0, 0.0, 1.0, 0.0, 3.0, 0.3) - 0.3 ** (1 / 3)) \
+        < LINEAR_ATOL

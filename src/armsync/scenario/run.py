@@ -161,7 +161,7 @@ def _with_joint_limits(result: Result, scenario: Scenario, arms) -> Result:
     names = [joint_names(scenario.raw["robots"][r], f"robots.{r}")
              for r in scenario.robot_names]
     crossings = joint_limit_crossings(result.t, result.q, np.asarray(lower), np.asarray(upper),
-                                      names)
+                                      names, dq=result.dq)
     return dataclasses.replace(result, joint_limits=crossings)
 
 
