@@ -178,6 +178,8 @@ def _cmd_show(args) -> int:
     import numpy as np
 
     from armsync.control import LAW_KINDS
+    from armsync.scenario.schema import build_control
+    from armsync.scenario.summary import channel_lines, posture_line, urdf_lines
 
     s = load_with_overrides(args)
     if args.toml:
@@ -205,6 +207,10 @@ def _cmd_show(args) -> int:
         solver=dataclasses.asdict(s.solver),
         simulation=dict(t0=t0, t1=t1, save_dt=s.save_dt, settle_time=s.settle_time),
     )
+    # The law's channels (effective settings), its posture term, the URDF chains and tools
+    # (armsync.scenario.summary): what a reader otherwise reconstructs from the TOML.
+    info.update(channels=dict(channel_lines(build_control(s), s)), posture=posture_line(s),
+                urdf=dict(urdf_lines(s)))
     if args.json:
         from armsync.io import json_text
 
@@ -240,6 +246,11 @@ def _cmd_show(args) -> int:
     print(f"control: law {c['law']}, lambda = {c['lam']:g}, c = {c['c']:g}, "
           f"inverse {c['inverse']}" + (f" (mu = {c['damping']:g} m, {c['sliding']} form of s)"
                                        if c["inverse"] == "damped" else ""))
+    for label, text in info["channels"].items():
+        print(f"{label}: {text}")
+    print(f"posture: {info['posture'] or 'none (no null-space term)'}")
+    for label, text in info["urdf"].items():
+        print(f"{label}: {text}")
     print("solver: " + ", ".join(f"{k} = {v}" for k, v in info["solver"].items()))
     return EXIT_OK
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextvars
 import dataclasses
-import html
 import re
 import tomllib
 from collections.abc import Mapping
@@ -131,8 +130,18 @@ class Scenario:
         raw = with_changes(self.raw, {**dict(changes or {}), **named})
         return scenario_from_dict(raw, source_name=self.source)
 
+    def __repr__(self) -> str:
+        """One screen of facts, not the arrays and modules
+        (:func:`armsync.scenario.summary.scenario_text`)."""
+        from armsync.scenario.summary import scenario_text
+
+        return scenario_text(self)
+
     def _repr_html_(self) -> str:
-        """A summary for notebooks (Jupyter calls this): see :func:`scenario_html`."""
+        """A summary for notebooks (Jupyter calls this):
+        :func:`armsync.scenario.summary.scenario_html`."""
+        from armsync.scenario.summary import scenario_html
+
         return scenario_html(self)
 
     def with_inverse(self, inverse: str, damping: float | None = None,
@@ -151,55 +160,6 @@ class Scenario:
         if sliding is not None:
             changes["control.sliding"] = sliding
         return self.replace(changes)
-
-
-def scenario_html(scenario: Scenario) -> str:
-    """An HTML summary of ``scenario``: name, description, agents and their robots, the
-    pinned agents and gains, graph facts, schedule and horizon (every user text escaped)."""
-    def esc(value) -> str:
-        return html.escape(str(value))
-
-    spec = scenario.control
-    t0, t1 = scenario.t_span
-    graph = scenario.graph.summary()
-    schedule = scenario.schedule.summary(t0, t1)
-    pinned = [int(i) + 1 for i in np.flatnonzero(spec.pinned)]
-    pinned_k = spec.k[spec.pinned]
-    if np.all(pinned_k == pinned_k[0]):
-        gains = f"k = {pinned_k[0]:g} for pinned agents {esc(pinned)}"
-    else:
-        gains = ", ".join(f"k<sub>{i}</sub> = {spec.k[i - 1]:g}" for i in pinned)
-    omegas = ""
-    if np.isfinite(schedule["omega1"]) and np.isfinite(schedule["omega2"]):
-        omegas = (f", &omega;<sub>1</sub> = {schedule['omega1']:g} s, &omega;<sub>2</sub> = "
-                  f"{schedule['omega2']:g} s")
-    agent_rows = "".join(
-        f"<tr><td>{i + 1}</td><td>{esc(robot)}</td><td>{esc(type(arm).__name__)}</td>"
-        f"<td>{arm.n_dof}</td><td>{esc(np.round(scenario.q0[i], 4).tolist())}</td>"
-        f"<td>{'pinned' if spec.pinned[i] else ''}</td></tr>"
-        for i, (robot, arm) in enumerate(zip(scenario.robot_names, scenario.arms)))
-    facts = {
-        "law": f"{spec.law}, {spec.inverse} inverse"
-               + (f" (damping {spec.damping:g} m)" if spec.inverse == "damped" else ""),
-        "gains": f"&lambda; = {spec.lam:g}, c = {spec.c:g}; {gains}",
-        "graph": (f"{graph['n_agents']} agents, {graph['n_edges']} edges; in-degree "
-                  f"{esc([int(d) for d in graph['in_degree']])}; spanning tree: "
-                  f"{'yes' if graph['has_spanning_tree'] else 'no'}"),
-        "schedule": (f"{esc(schedule['kind'])}: work fraction "
-                     f"{schedule['work_fraction']:.3f}{omegas}"),
-        "desired": esc(", ".join(getattr(scenario.desired, "expressions", None)
-                                 or [type(scenario.desired).__name__])),
-        "horizon": (f"[{t0:g}, {t1:g}] s, saved every {scenario.save_dt:g} s, errors after "
-                    f"T0 = {scenario.settle_time:g} s; solver {esc(scenario.solver.method)}"),
-        "source": esc(scenario.source),
-    }
-    fact_rows = "".join(f"<tr><th style='text-align:left'>{key}</th><td>{value}</td></tr>"
-                        for key, value in facts.items())
-    description = f"<p>{esc(scenario.description)}</p>" if scenario.description else ""
-    return (f"<div><h4>Scenario {esc(scenario.name)}</h4>{description}"
-            f"<table>{fact_rows}</table>"
-            "<table><tr><th>agent</th><th>robot</th><th>model</th><th>joints</th>"
-            f"<th>q0 [rad]</th><th></th></tr>{agent_rows}</table></div>")
 
 
 # --- entry points ------------------------------------------------------------------------
