@@ -1,9 +1,10 @@
 """Command line: parse -> build -> call -> print/save.
 
 The commands are defined in :mod:`armsync.cli.simulate` (run, batch, compare, design,
-reproduce, exosystem: they simulate) and :mod:`armsync.cli.inspect` (list, show, init, plot,
-animate, report: they read scenarios and saved runs). Each module adds its subparsers with
-their help and examples; this one assembles them and maps errors to exit codes.
+reproduce, exosystem: they simulate), :mod:`armsync.cli.inspect` (list, show, init, plot,
+animate, report: they read scenarios and saved runs) and :mod:`armsync.cli.ik` (ik). Each
+module adds its subparsers with their help and examples; this one assembles them and maps
+errors to exit codes.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from armsync.cli import inspect, simulate
+from armsync.cli import ik, inspect, simulate
 from armsync.cli.common import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERRUPTED, EXIT_OK,
                                 EXIT_RUN_STOPPED, EXIT_TERMINATED, Terminated,
                                 stop_on_signals)
@@ -142,4 +143,5 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(required=True, metavar="COMMAND")
     simulate.add_commands(sub)
     inspect.add_commands(sub)
+    ik.add_commands(sub)
     return p

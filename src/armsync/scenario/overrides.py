@@ -7,7 +7,8 @@ A path names a key of the scenario file as written (docs/scenarios.md): ``contro
 ``agents[2].q0``. ``agents.q0`` (no index) sets the key in every entry, in order, from a
 value with one item per entry. Tables that are missing are created. The value None removes
 the key (its default applies again). Setting ``control.pinned`` removes ``control.pin_count``
-and the other way round (the file may hold only one of them).
+and the other way round (the file may hold only one of them); so does setting an agent's
+``x0`` to its ``q0``, and ``q0`` to its ``x0`` and ``q0_guess``.
 
 Because the changed table goes through the same validator as a file, a changed scenario is
 exactly what ``armsync run`` reads from its saved ``scenario_toml``.
@@ -26,7 +27,9 @@ from armsync.errors import ScenarioError
 
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 # Keys of which a table may hold only one: setting one removes the others.
-EXCLUSIVE = {("control", "pinned"): ("pin_count",), ("control", "pin_count"): ("pinned",)}
+EXCLUSIVE = {("control", "pinned"): ("pin_count",), ("control", "pin_count"): ("pinned",),
+             # an agent starts at q0 or at x0 (from q0_guess): setting one removes the other
+             ("agents", "q0"): ("x0", "q0_guess"), ("agents", "x0"): ("q0",)}
 
 
 def plain_value(value, path: str):

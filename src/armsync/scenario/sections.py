@@ -23,6 +23,7 @@ from armsync.validate import Problems, no_unknown, real
 from armsync.schedules import AlwaysOn, Schedule, schedule_from_table
 from armsync.engine import ERROR_NORMS, METHODS, SolverOptions
 from armsync.engine.options import MAX_EVENT_LOG
+from armsync.scenario.start import START_KEYS, initial_q
 
 __all__ = [
     "AGENT_KEYS", "CONTROL_KEYS", "DEFAULT_DAMPING", "DEFAULT_EPS", "DESIGN_KEYS",
@@ -35,7 +36,7 @@ __all__ = [
 
 TOP_KEYS = {"name", "description", "robots", "agents", "graph", "desired", "schedule",
             "control", "solver", "simulation", "output", "design"}
-AGENT_KEYS = {"robot", "q0", "dq0"}
+AGENT_KEYS = {"robot", "dq0"} | START_KEYS
 GRAPH_KEYS = {"edges", "adjacency", "laplacian"}
 DESIRED_KEYS = {"kind", "x", "params", "S", "C", "w0", "t0"}
 DESIRED_KINDS = ("expressions", "exosystem")
@@ -206,9 +207,7 @@ def parse_agents(data, robots):
                 f"{path}.robot = {rname!r} uses task {arm.task_name!r} but agents[1] uses "
                 f"{arms[0].task_name!r}; all agents must share the task space"
             )
-        if "q0" not in spec:
-            raise ScenarioError(f"{path}.q0: missing; it is required")
-        q0.append(read_vector(spec["q0"], f"{path}.q0", arm.n_dof))
+        q0.append(initial_q(spec, arm, path, rname))  # q0, or x0 by inverse kinematics
         dq0.append(read_vector(spec.get("dq0", [0.0] * arm.n_dof), f"{path}.dq0", arm.n_dof))
         names.append(rname)
         arms.append(arm)
