@@ -652,3 +652,55 @@ def test_planar_arm_of_more_than_max_dof_links_is_refused():
                                          rf"armsync models arms of at most {MAX_DOF} links"):
         PlanarArm.from_parameters(link_lengths=[0.1] * n, link_masses=[1.0] * n,
                                   com_distances=[0.05] * n, field="robots.arm")
+
+
+# --- issue 27 item 5: what docs/robots.md says each key does ------------------------------------
+def test_mass_scale_scales_every_mass_and_inertia_not_the_centres(tmp_path):
+    path = write(tmp_path, VALID)
+    plain, heavy = UrdfArm.from_file(path), UrdfArm.from_file(path, mass_scale=1.7)
+    np.testing.assert_allclose(heavy.masses, 1.7 * plain.masses, rtol=1e-15)
+    np.testing.assert_allclose(heavy.inertias, 1.7 * plain.inertias, rtol=1e-15)
+    np.testing.assert_array_equal(heavy.coms, plain.coms)
+    q, dq = np.array([0.3, -0.7, 1.1]), np.array([0.5, 0.2, -0.4])
+    np.testing.assert_allclose(heavy.mass_matrix(q), 1.7 * plain.mass_matrix(q), rtol=1e-13)
+    np.testing.assert_allclose(heavy.gravity_torque(q), 1.7 * plain.gravity_torque(q),
+                               rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(heavy.coriolis_force(q, dq), 1.7 * plain.coriolis_force(q, dq),
+                               rtol=1e-13, atol=1e-14)
+
+
+def test_default_gravity_is_minus_z_of_the_world_whatever_the_base_turn(tmp_path):
+    from armsync.robots.urdf import STANDARD_GRAVITY
+
+    assert STANDARD_GRAVITY == (0.0, 0.0, -9.81)
+    arm = UrdfArm.from_file(write(tmp_path, VALID), base_rpy=(0.4, 0.2, 0.1))
+    np.testing.assert_array_equal(arm.gravity, [0.0, 0.0, -9.81])
+
+
+def test_rpy_is_rz_ry_rx():
+    from armsync.robots.urdf_chain import rpy_matrix
+
+    def about(axis, angle):
+        c, s = np.cos(angle), np.sin(angle)
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]
+        rot = np.eye(3)
+        rot[i, i] = rot[j, j] = c
+        rot[i, j], rot[j, i] = -s, s
+        return rot
+
+    r, p, y = 0.3, -0.5, 1.2
+    np.testing.assert_allclose(rpy_matrix((r, p, y)), about(2, y) @ about(1, p) @ about(0, r),
+                               atol=1e-15)
+
+
+def test_base_below_a_moving_joint_ignores_everything_above_it(tmp_path):
+    """base = link1: joint1 (moving, above) and link1's place in the file do not matter; the
+    arm is the one of a file that starts at link1."""
+    path = write(tmp_path, VALID)
+    cut = edited('<link name="base"/>', "", text=edited(
+        joint("joint1", "base", "link1", xyz="0 0 0.1"), ""))
+    from_middle = UrdfArm.from_file(path, base="link1", task="planar")
+    alone = UrdfArm.from_file(write(tmp_path, cut, "cut.urdf"), task="planar")
+    q = np.array([0.4, -0.9])
+    np.testing.assert_array_equal(from_middle.position(q), alone.position(q))
+    np.testing.assert_array_equal(from_middle.mass_matrix(q), alone.mass_matrix(q))
