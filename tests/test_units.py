@@ -52,15 +52,23 @@ def rp_table(path, **solver):
             "solver": solver}
 
 
-@pytest.fixture(scope="module")
-def rp_run(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("rp")
+def run_rp(folder, **solver):
     (folder / "rp.urdf").write_text(RP_URDF)
-    scenario = scenario_from_dict(rp_table(folder / "rp.urdf", singular_length=LENGTH))
+    scenario = scenario_from_dict(rp_table(folder / "rp.urdf", **solver))
     result = run_scenario(scenario)
     result.save_netcdf(folder / "result.nc")
     result.save_csv(folder / "wide.csv", wide=True)
     return scenario, result, folder
+
+
+@pytest.fixture(scope="module")
+def rp_run(tmp_path_factory):
+    return run_rp(tmp_path_factory.mktemp("rp"))
+
+
+@pytest.fixture(scope="module")
+def rp_scaled(tmp_path_factory):
+    return run_rp(tmp_path_factory.mktemp("rp-scaled"), singular_length=LENGTH)
 
 
 def test_prismatic_joints_are_labelled_m_m_per_s_and_n(rp_run):
@@ -82,8 +90,8 @@ def test_prismatic_joints_are_labelled_m_m_per_s_and_n(rp_run):
         assert column in header
 
 
-def test_the_watch_reads_the_scaled_jacobian(rp_run):
-    scenario, result, _ = rp_run
+def test_the_watch_reads_the_scaled_jacobian(rp_scaled, rp_run):
+    scenario, result, folder = rp_scaled
     assert scenario.solver.singular_length == LENGTH
     arm = scenario.arms[0]
     for k in (0, 3, -1):
@@ -92,28 +100,37 @@ def test_the_watch_reads_the_scaled_jacobian(rp_run):
             # Unscaled it would be |det J| = 0.5 + d, about 0.5 m.
             np.testing.assert_allclose(result.manipulability[k, i], abs(det) / LENGTH,
                                        rtol=DET_RTOL)
-    with xr.open_dataset(rp_run[2] / "result.nc", engine="h5netcdf") as ds:
+    with xr.open_dataset(folder / "result.nc", engine="h5netcdf") as ds:
         assert ds["manipulability"].attrs["units"] == "1"
         assert ds["manipulability"].attrs["singular_length"] == LENGTH
+    # L = 1 m: |det J| itself, and the same trajectory (the watch never stopped either).
+    np.testing.assert_array_equal(rp_run[1].q, result.q)
+    np.testing.assert_array_equal(rp_run[1].manipulability * (1 / LENGTH),
+                                  result.manipulability)
 
 
-def test_the_watch_stops_where_the_scaled_measure_meets_the_threshold(tmp_path):
-    """|det J| = 0.5 + d stays near 0.5 m: a threshold of 0.9 never stops the unscaled
-    watch, but |det J_s| = (0.5 + d) / L with L = 0.6 m starts at 0.83 < 0.9: refused."""
-    (tmp_path / "rp.urdf").write_text(RP_URDF)
+def test_the_start_check_reads_the_scaled_measure(tmp_path):
+    """Agent 1 starts with the slide at 0: |det J| = 0.5 m, so |det J_s| = 0.5 / L."""
     from armsync.errors import ScenarioError
 
-    with pytest.raises(ScenarioError, match=r"singular"):
-        scenario_from_dict(rp_table(tmp_path / "rp.urdf", singular_length=0.6,
-                                    singular_threshold=0.9))
-    scenario_from_dict(rp_table(tmp_path / "rp.urdf", singular_threshold=0.4))
+    (tmp_path / "rp.urdf").write_text(RP_URDF)
+    path = tmp_path / "rp.urdf"
+    scenario_from_dict(rp_table(path, singular_threshold=0.4))                 # 0.5 > 0.4
+    with pytest.raises(ScenarioError, match=r"agents\[1\]\.q0 = \[0.1, 0.0\]: the Jacobian "
+                                            r"is singular there \(\|det J_s\| \(L = 2 m\) = "
+                                            r"0.25, threshold 0.4\)"):
+        scenario_from_dict(rp_table(path, singular_length=2.0, singular_threshold=0.4))
+    # 0.5 / 0.6 = 0.833 > 0.7, where the unscaled 0.5 would be refused.
+    scenario_from_dict(rp_table(path, singular_length=0.6, singular_threshold=0.7))
+    with pytest.raises(ScenarioError, match=r"\(\|det J\| = 0.5, threshold 0.7\)"):
+        scenario_from_dict(rp_table(path, singular_threshold=0.7))
 
 
 def test_a_bad_singular_length_is_refused(tmp_path):
     from armsync.errors import ScenarioError
 
     (tmp_path / "rp.urdf").write_text(RP_URDF)
-    with pytest.raises(ScenarioError, match="solver.singular_length"):
+    with pytest.raises(ScenarioError, match="solver.singular_length = 0: expected a number > 0"):
         scenario_from_dict(rp_table(tmp_path / "rp.urdf", singular_length=0))
 
 

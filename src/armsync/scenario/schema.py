@@ -27,6 +27,7 @@ from armsync.validate import FAILED, Problems, unknown_keys
 from armsync.schedules import Schedule
 from armsync.engine import SAVE_MODES, Network, SolverOptions, singular_start
 from armsync.engine.single import SAVE_GRID_SLACK, first_work_flag, segment_ends
+from armsync.engine.status import measure_name
 from armsync.scenario.control_table import control_draft
 from armsync.scenario.sections import (DEFAULT_EPS, OUTPUT_KEYS, SIMULATION_KEYS, TOP_KEYS,
                                        agent_count, design_fields, law_name,
@@ -428,7 +429,8 @@ def _check_initial_jacobians(arms, graph, control: ControlSpec, schedule, q0,
                                    control.inverse):
         raise ScenarioError(
             f"agents[{i + 1}].q0 = {q0[i].tolist()}: the Jacobian is singular there "
-            f"(|det J| = {manip:.3g}, threshold {solver.singular_threshold or 0:g}) and the "
+            f"({measure_name(solver.singular_length)} = {manip:.3g}, threshold "
+            f"{solver.singular_threshold or 0:g}) and the "
             "law uses its inverse at t0; choose a configuration away from a stretched or "
             "folded arm"
         )
