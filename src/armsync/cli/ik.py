@@ -35,7 +35,7 @@ armsync ik panda-fig4 0.05 0.1 0.5 --agent 2        # a redundant arm: one of ma
 
 def _cmd_ik(args) -> int:
     from armsync.robots.ik import IK_TOL, SEEDS, check_point, solve_ik, unreached
-    from armsync.scenario.start import task_units
+    from armsync.scenario.start import residual_unit
 
     scenario = load_with_overrides(args)
     n_agents = len(scenario.arms)
@@ -51,7 +51,7 @@ def _cmd_ik(args) -> int:
             raise ScenarioError(f"--guess {' '.join(map(str, args.guess))}: expected "
                                 f"{arm.n_dof} finite numbers, one per joint of robots.{robot}")
     solution = solve_ik(arm, x, guess)
-    units = task_units(arm)
+    units = residual_unit(arm)
     if not solution.converged:
         start = "from --guess" if guess is not None else \
             f"from the default guess and {SEEDS} more seeds"
@@ -60,8 +60,8 @@ def _cmd_ik(args) -> int:
             f"{start}: the residual |h(q) - x| is "
             f"{solution.residual:.3g} {units} (tolerance {IK_TOL:g}); "
             f"{unreached(arm, solution)}")
-    prismatic = np.asarray(getattr(arm, "prismatic", np.zeros(arm.n_dof)), float) > 0
-    joint_units = "rad" if not prismatic.any() else "rad, m for the prismatic joints"
+    units_q = arm.joint_units()
+    joint_units = "rad" if set(units_q) == {"rad"} else f"({', '.join(units_q)})"
     print(f"agent {args.agent}: robots.{robot}, {arm.describe()}")
     print(f"  x        = {x.tolist()} {units}")
     print(f"  q        = {[float(v) for v in solution.q]} {joint_units}")

@@ -151,8 +151,7 @@ def _solve_from(arm: AbstractArm, x, guess) -> IkSolution:
             mu2 = max(mu2 / 10.0, 1e-300)
         else:
             mu2 *= 10.0
-    # UrdfArm's ``prismatic`` (n,) flags; every joint of a model without one is revolute.
-    revolute = np.asarray(getattr(arm, "prismatic", np.zeros(arm.n_dof)), float) == 0
+    revolute = np.asarray(arm.prismatic_joints(), float) == 0
     free = revolute & ~np.isfinite(lower) & ~np.isfinite(upper)
     q = np.where(free, np.mod(q + np.pi, 2 * np.pi) - np.pi, q)
     tool = np.asarray(arm.position(q))
@@ -165,10 +164,8 @@ def unreached(arm: AbstractArm, solution: IkSolution) -> str:
     """Why ``solution`` did not converge, in words, for a message: the point beyond the
     arm's reach where the model knows its reach, else the residual that remains."""
     reach = arm.reach()
-    # The point's coordinates: (x, y) of a planar task, (x, y, z) of a 3-D one (a pose's
-    # angles follow them).
-    planar = arm.kind == "planar" or getattr(arm, "task", None) == "planar"
-    point = solution.x[:2] if planar else solution.x[:3]
+    # The point's coordinates are the task's lengths (a pose's angles left out).
+    point = solution.x[np.asarray(arm.task_units()) == "m"]
     base = np.asarray(getattr(arm, "base_translation", np.zeros(3)), float)[:point.size]
     if reach is not None:
         distance = float(np.linalg.norm(point - base))

@@ -16,16 +16,15 @@ from armsync.errors import ScenarioError
 from armsync.robots import AbstractArm
 from armsync.robots.ik import IK_TOL, SEEDS, check_point, solve_ik, unreached
 
-__all__ = ["START_KEYS", "initial_q", "task_units"]
+__all__ = ["START_KEYS", "initial_q", "residual_unit"]
 
 START_KEYS = {"q0", "x0", "q0_guess"}
 
 
-def task_units(arm: AbstractArm) -> str:
-    """The unit of a residual of ``arm``'s task: "m", or "m and rad" for a task with
-    angles (a pose)."""
-    name = arm.task_name
-    return "m and rad" if name == "pose" else "m"
+def residual_unit(arm: AbstractArm) -> str:
+    """The unit of a residual |h(q) - x| of ``arm``'s task: "m", or "m and rad" for a task
+    with angles (a pose)."""
+    return " and ".join(dict.fromkeys(arm.task_units()))
 
 
 def initial_q(spec: Mapping, arm: AbstractArm, path: str, robot: str) -> np.ndarray:
@@ -56,5 +55,5 @@ def initial_q(spec: Mapping, arm: AbstractArm, path: str, robot: str) -> np.ndar
         raise ScenarioError(
             f"{path}.x0 = {x0.tolist()}: robots.{robot}'s inverse kinematics did not converge "
             f"{start}: the residual |h(q) - x0| is {solution.residual:.3g} "
-            f"{task_units(arm)} (tolerance {IK_TOL:g}); {unreached(arm, solution)}")
+            f"{residual_unit(arm)} (tolerance {IK_TOL:g}); {unreached(arm, solution)}")
     return solution.q
