@@ -154,3 +154,31 @@ def test_cli_set_x0_through_show(capsys):
 def test_cli_ik_bad_input_exits_2(argv, expected, capsys):
     code, _, err = run_cli(argv, capsys)
     assert code == 2 and expected in err, err
+
+
+def test_a_saved_run_keeps_x0_and_reruns_bit_for_bit(tmp_path, capsys):
+    """`armsync run ... --set agents[2].x0=[...]`: result.nc's scenario_toml holds x0 (no
+    q0), its q0 the solved angles, and the rebuilt scenario reruns to the same arrays."""
+    from armsync.result_io import load_result, scenario_from_result
+    from armsync.scenario import run_scenario
+
+    out = tmp_path / "x0run"
+    code, _, err = run_cli(["run", "paper-fig4", "--set", "simulation.t1=0.05", "--set",
+                            "output.settle_time=0.01", "--set", "agents[2].x0=[1.5, 1.0]",
+                            "--out", out], capsys)
+    assert code == 0, err
+    rebuilt = scenario_from_result(out)
+    assert rebuilt.raw["agents"][1] == {"robot": "arm_b", "x0": [1.5, 1.0]}
+    saved = load_result(out)
+    np.testing.assert_array_equal(np.asarray(saved.q)[0], rebuilt.q0)  # q: (T, N, n)
+    arm = rebuilt.arms[1]
+    assert np.linalg.norm(np.asarray(arm.position(rebuilt.q0[1])) - [1.5, 1.0]) <= IK_TOL
+    rerun = run_scenario(rebuilt)
+    for name in ("t", "q", "dq", "u", "x"):
+        np.testing.assert_array_equal(getattr(rerun, name), getattr(saved, name),
+                                      err_msg=name)
+
+
+def test_cli_ik_help_has_examples(capsys):
+    code, out, _ = run_cli(["ik", "--help"], capsys)
+    assert code == 0 and "examples:\n  armsync ik paper-fig4 2.0 0.5" in out
