@@ -223,6 +223,29 @@ CATALOGUE = [
                           "converge from the default guess and 16 more seeds"),
     ("ik panda-fig4 0.1 0.2", "X has 2 entries; expected 3, one per coordinate of the task "
                               "'position'"),
+    # --- issue 27 item 11: files, CLI, numbers ---
+    ("init x --out /proc/x.toml", "init --out '/proc/x.toml': the folder '/proc' is not "
+                                  "writable"),
+    ("batch paper-fig4 --vary control.k=1,2 --scheduler 'not a url' --out sweep",
+     "--scheduler 'not a url': missing port number in address 'not a url'; expected a "
+     "scheduler address SCHEME://HOST:PORT"),
+    ("batch paper-fig4 --vary control.k=1,2 --scheduler foo://h:1 --out sweep",
+     "--scheduler 'foo://h:1': unknown scheme 'foo'"),
+    ("report cut-sweep --out r.html", "'cut-sweep/runs.parquet' (1,000 bytes) is not a "
+                                      "readable Parquet table (truncated or damaged"),
+    ("show deep.toml", "deep.toml: tables and arrays nested more than 32 levels deep"),
+    ("run deep.toml --out o", "deep.toml: tables and arrays nested more than 32 levels deep"),
+    ("init y --from deep.toml", "deep.toml: tables and arrays nested more than 32 levels"),
+    ("show deep-table.toml", "deep-table.toml: tables and arrays nested more than 32 levels"),
+    (" ".join(["exosystem", *[f"--omega {1 + i / 100:g}" for i in range(1000)], "'sin(t)'"]),
+     "--omega given: 1,000 frequencies; expected at most 50 (the exosystem has 2 states per "
+     "frequency and one for the offsets: S would be 2,001 x 2,001)"),
+    ("show big-quantum.toml", "control.neighbours.quantum = 1e+300: expected at most 1e+06"),
+    ("show huge-q0.toml", "agents[1].q0[1] = 1e+308: expected |q0| <= 1e+06 (rad or m)"),
+    ("show huge-t1.toml", "simulation.t1 = 1e+300 s: expected |t1| <= 1e+09 s"),
+    ("run huge-t1.toml --out o", "simulation.t1 = 1e+300 s: expected |t1| <= 1e+09 s"),
+    ("show jordan.toml", "desired.S has a repeated eigenvalue 0 on the imaginary axis "
+                         "without a full set of eigenvectors (a Jordan block)"),
 ]
 
 def can_create_in(folder: Path) -> bool:
@@ -305,6 +328,7 @@ def workspace(tmp_path_factory) -> Path:
         (root / f"{name}.toml").write_text(edited(text, old, new, first=True))
     urdf_files(root, fig4)
     robot_files(root, fig4)
+    issue27_files(root, fig4)
     return root
 
 
@@ -415,3 +439,123 @@ def test_a_closed_stdout_ends_quietly_with_141(tmp_path):
         os.close(write_end)
     assert done.returncode == EXIT_BROKEN_PIPE == 141
     assert done.stderr == ""
+
+
+# --- issue 27 item 11: files, CLI, numbers ----------------------------------------------
+def issue27_files(root: Path, fig4: str):
+    """A sweep folder whose runs.parquet is cut short, TOML files nested 5,000 levels deep
+    (arrays, inline tables), and scenarios with a 1e300 quantum, q0 = [1e308, 1.6],
+    t1 = 1e300 and an exosystem S with a Jordan block at 0."""
+    import pandas as pd
+
+    (root / "cut-sweep").mkdir()
+    (root / "cut-sweep" / "sweep.json").write_text("{}\n")
+    table = root / "cut-sweep" / "runs.parquet"
+    pd.DataFrame({"run": range(500), "control.k": [1.0 + i for i in range(500)]}).to_parquet(
+        table, index=False)
+    assert table.stat().st_size > 1000
+    with open(table, "r+b") as fh:
+        fh.truncate(1000)
+    deep = "[" * 5000 + "]" * 5000
+    (root / "deep.toml").write_text(edited(fig4, "[simulation]\n",
+                                           f"[simulation]\nnest = {deep}\n"))
+    (root / "deep-table.toml").write_text(
+        edited(fig4, "[simulation]\n", "[simulation]\nnest = " + "{a = " * 5000 + "1"
+               + "}" * 5000 + "\n"))
+    lossy = export_toml(load_scenario("net-lossy"))
+    (root / "big-quantum.toml").write_text(edited(lossy, "seed = 2", "seed = 2\nquantum = 1e300"))
+    (root / "huge-q0.toml").write_text(edited(fig4, "q0 = [-0.0905, 1.2416]", "q0 = [1e308, 1.6]"))
+    (root / "huge-t1.toml").write_text(edited(fig4, "t1 = 10.0", "t1 = 1e300"))
+    jordan = ('[desired]\nkind = "exosystem"\nS = [[0.0, 1.0], [0.0, 0.0]]\n'
+              'C = [[1.0, 0.0], [0.0, 1.0]]\nw0 = [1.0, 1.0]\n')
+    (root / "jordan.toml").write_text(
+        re.sub(r"\[desired\]\nx = .*\n", lambda m: jordan, fig4, count=1))
+    assert "Jordan" not in fig4 and "kind = \"exosystem\"" in (root / "jordan.toml").read_text()
+
+
+@pytest.mark.skipif(not READ_ONLY.is_dir() or can_create_in(READ_ONLY),
+                    reason="no read-only /sys here")
+def test_init_into_a_read_only_folder_is_one_line(tmp_path, monkeypatch, capsys):
+    """`armsync init x` in a read-only folder (and --out into one): exit 2 naming the
+    folder; before, a traceback from tempfile."""
+    monkeypatch.chdir(READ_ONLY)
+    code, err = run_cli(["init", "x"], capsys)
+    assert code == EXIT_BAD_INPUT
+    assert err.strip() == (f"armsync: error: init: the file 'x.toml': the folder '.' is not "
+                           "writable (Operation not permitted); expected a place this user "
+                           "may write to"), err
+    code, err = run_cli(["init", "x", "--out", str(READ_ONLY / "sub" / "x.toml")], capsys)
+    assert code == EXIT_BAD_INPUT and f"the folder '{READ_ONLY}' is not writable" in err
+
+
+def test_design_names_its_folder_within_100_characters_of_a_300_character_name(
+        tmp_path, monkeypatch, capsys):
+    """The default --out of `armsync design` comes from the scenario's name: a 300-character
+    name gives out/design-NAME with NAME cut to armsync.io.names.NAME_MAX (100) characters,
+    not a file name past the system's 255 bytes."""
+    from armsync.io.names import NAME_MAX
+
+    monkeypatch.chdir(tmp_path)
+    raw = load_scenario("paper-fig4").raw
+    (tmp_path / "long.toml").write_text(export_toml(load_scenario(
+        {**raw, "name": "n" * 300, "simulation": {**raw["simulation"], "t1": 0.2},
+         "output": {**raw["output"], "settle_time": 0.1}})))  # design runs it for delta
+    code, err = run_cli(["design", "long.toml"], capsys)
+    assert code == 0, err
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["design-" + "n" * NAME_MAX]
+
+
+def test_a_vary_list_of_100000_values_is_read_in_seconds():
+    """`--vary control.k=1,2,...,100000` written out (from a script: a shell refuses one
+    argument that long, E2BIG): read and planned in seconds, the runs as many as values."""
+    import time
+
+    from armsync.sweep import parse_vary
+    from armsync.sweep.plan import plan_sweep
+
+    text = "control.k=" + ",".join(str(1 + i) for i in range(100_000))
+    start = time.perf_counter()
+    plan = plan_sweep(load_scenario("paper-fig4"), [parse_vary(text)], runs=1, seed=0)
+    assert time.perf_counter() - start < 20  # 0.8 s here
+    assert plan.n_runs == 100_000
+
+
+@pytest.mark.parametrize("full_at", ["result.csv", "result-wide.csv"])
+def test_a_disk_that_fills_up_mid_write_leaves_the_old_run_whole(full_at, tmp_path,
+                                                                   monkeypatch, capsys):
+    """ENOSPC while the CSV tables are written (simulated: the writer puts part of the file
+    down, then raises OSError(ENOSPC)): exit 2 with "no space", the previous run folder
+    byte for byte as it was, nothing left beside it (armsync.io.staged_folder)."""
+    import errno
+
+    import pandas as pd
+
+    raw = load_scenario("paper-fig4").raw
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(export_toml(load_scenario(
+        {**raw, "simulation": {**raw["simulation"], "t1": 0.05},
+         "output": {**raw["output"], "settle_time": 0.02}})))
+    out = tmp_path / "runs" / "run"
+    code, err = run_cli(["run", str(scenario), "--out", str(out), "--quiet"], capsys)
+    assert code == 0, err
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_to_csv = pd.DataFrame.to_csv
+
+    def filling(frame, path, *args, **kwargs):
+        if not str(path).startswith(str(out.parent / f".{out.name}")) or \
+                not Path(path).name.startswith(f".{full_at}."):
+            return real_to_csv(frame, path, *args, **kwargs)
+        Path(path).write_text("t [s],agent\n0.0,")  # part of the file, then the disk is full
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", filling)
+    code, err = run_cli(["run", str(scenario), "--out", str(out), "--quiet", "--csv",
+                         "--wide-csv"], capsys)
+    assert code == EXIT_BAD_INPUT, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"armsync: error: no space left on the device writing "
+                     f"'{out / full_at}' (No space left on device); nothing half-written was "
+                     "left and an earlier output there is unchanged; free some space or "
+                     "choose another --out"], err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in out.parent.iterdir()] == ["run"]

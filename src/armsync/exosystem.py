@@ -47,6 +47,11 @@ FIT_SEED, CHECK_SEED = 0, 1
 # product's, and the expression's own sum of phase and omega t, each up to eps/2 of it).
 PHASE_TOL = 1e-6
 ROUNDOFF_MARGIN = 4.0
+# The most frequencies one exosystem may hold: w has 2 states per frequency (and one for the
+# offsets), so S is (2F + 1) x (2F + 1) and every observer agent integrates 2F + 1 estimates;
+# the fit solves for 2F + 1 coefficients per coordinate from its 4001 samples (50 keeps them
+# 40 times oversampled). 1,000 frequencies took 24 s and wrote a 2001 x 2001 S.
+MAX_FREQUENCIES = 50
 # Eigenvalues with |Re| below this count as on the imaginary axis; an eigenvector basis
 # with a condition number above MAX_CONDITION marks a Jordan block (not semisimple).
 AXIS_TOL = 1e-9
@@ -160,6 +165,15 @@ def sinusoids(omegas, amplitudes, phases, offsets, t0: float = 0.0) -> Exosystem
     return Exosystem.build(S, C, w0, t0)
 
 
+def check_frequency_count(count: int, field: str) -> None:
+    """Refuse more than MAX_FREQUENCIES frequencies (``field`` names where they came from)."""
+    if count > MAX_FREQUENCIES:
+        raise ExpressionError(f"{field}: {count:,} frequencies; expected at most "
+                              f"{MAX_FREQUENCIES} (the exosystem has 2 states per frequency "
+                              f"and one for the offsets: S would be {2 * count + 1:,} x "
+                              f"{2 * count + 1:,})")
+
+
 def fit_sinusoids(trajectory, omegas, *, t0: float = 0.0, span: float | None = None,
                   samples: int = 4001):
     """(offsets, amplitudes, phases) of ``trajectory`` (anything with ``position``) as a sum
@@ -176,6 +190,7 @@ def fit_sinusoids(trajectory, omegas, *, t0: float = 0.0, span: float | None = N
     and the message gives that misfit, its instant and coordinate.
     """
     omegas = np.asarray(omegas, dtype=float).reshape(-1)
+    check_frequency_count(omegas.size, "omegas")
     if omegas.size == 0 or not np.all(np.isfinite(omegas) & (omegas > 0)):
         raise ExpressionError(f"omegas = {omegas.tolist()}: expected finite frequencies > 0 "
                               "[rad/s]")

@@ -14,9 +14,10 @@ import numpy as np
 
 from armsync.errors import ArmsyncError
 
-__all__ = ["FAILED", "MAX_INSTANTS", "TIME_SPACINGS", "Problems", "bounded_count",
-           "is_integral", "is_real", "no_unknown", "raise_listing", "range_length", "real",
-           "required", "shown", "time_resolution", "time_value", "unknown_keys", "vector"]
+__all__ = ["FAILED", "MAX_INSTANTS", "MAX_JOINT_VALUE", "MAX_NESTING", "MAX_TIME",
+           "TIME_SPACINGS", "Problems", "bounded_count", "check_nesting", "is_integral", "is_real", "nesting_depth", "no_unknown",
+           "raise_listing", "range_length", "real", "required", "shown", "time_resolution",
+           "time_value", "unknown_keys", "vector"]
 
 # How close a misspelt key must be to an allowed one for "did you mean" (difflib's ratio:
 # 0.6 is its default; "lamda" -> "lambda" scores 0.91, "colour" -> "solver" 0.5).
@@ -36,6 +37,52 @@ TIME_SPACINGS = 2**20
 # of solving and five times the default step budget (solver.max_steps = 2e6), and stay far
 # below the int32 counters of events and message numbers (2**31 = 2.1e9).
 MAX_INSTANTS = 10**7
+
+
+# The deepest nesting of tables and arrays a scenario may have (the file itself is 1). The
+# deepest a valid one needs is 5 (control.model.NAME.link_lengths, control.leader.drop's
+# entries); Python's recursion limit (1000) ends a traversal of a value nested ~1000 deep in a
+# RecursionError (a TOML array nested 5,000 deep gave a traceback).
+MAX_NESTING = 32
+
+
+def nesting_depth(value, *, limit: int = MAX_NESTING) -> int:
+    """How deep dicts and lists nest in ``value`` (a number or string: 0, ``[1]``: 1),
+    counted without recursion and stopping once past ``limit`` (then ``limit + 1``)."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            children = item.values()
+        elif isinstance(item, list | tuple):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        if deepest > limit:
+            return limit + 1
+        stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def check_nesting(value, field: str, *, error: type[Exception] = ValueError):
+    """Refuse a ``value`` (a scenario's table) whose tables and arrays nest more than
+    ``MAX_NESTING`` levels (:func:`nesting_depth`)."""
+    if nesting_depth(value) > MAX_NESTING:
+        raise error(f"{field}: tables and arrays nested more than {MAX_NESTING} levels deep; "
+                    "expected a scenario (its deepest keys, such as "
+                    "control.model.NAME.link_lengths, nest 5 levels)")
+
+
+# The horizon's times are at most MAX_TIME [s] from 0 (about 32 years): there float64 times
+# are 1.2e-7 s apart, and the shortest time value a horizon resolves (TIME_SPACINGS
+# spacings, time_resolution) is already 0.125 s; t1 = 1e300 made every period, interval and
+# observer gain of the file fail, each in its own words, rather than the horizon.
+MAX_TIME = 1e9
+# The largest |q0| of a joint [rad or m]: the size of solver.desired_limit (1e6), far beyond
+# any arm's reach or angle (a revolute angle of 1e6 rad is known to 2.2e-10 rad in float64;
+# q0 = 1e308 was accepted and the arm's sin(q) meant nothing).
+MAX_JOINT_VALUE = 1e6
 
 
 def is_real(value) -> bool:

@@ -169,6 +169,8 @@ def _cmd_init(args) -> int:
     out = Path(args.out or f"{args.name}.toml")
     if out.exists() and not args.force:
         raise ArmsyncError(f"init: {str(out)!r} exists; choose another --out or add --force")
+    # a place that cannot be written (/proc, a read-only folder): one line, not a traceback
+    check_out(out, kind="file", flag="init --out" if args.out else "init: the file")
     write_text_atomic(out, text)
     print(f"wrote {out}; run it with: armsync run {out} --out out/{args.name}")
     return EXIT_OK

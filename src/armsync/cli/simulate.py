@@ -412,8 +412,9 @@ def _cmd_compare(args) -> int:
 
 def _cmd_exosystem(args) -> int:
     from armsync.desired import Trajectory
-    from armsync.exosystem import fit_sinusoids, sinusoids, toml_table
+    from armsync.exosystem import check_frequency_count, fit_sinusoids, sinusoids, toml_table
 
+    check_frequency_count(len(args.omega), "--omega given")
     trajectory = Trajectory.from_expressions(args.expressions, field="x_d")
     offsets, amplitudes, phases = fit_sinusoids(trajectory, args.omega, t0=args.t0)
     exo = sinusoids(args.omega, amplitudes, phases, offsets, t0=args.t0)

@@ -75,6 +75,10 @@ LINK_KEYS = frozenset({"send", "predictor", "period", "offset", "threshold", "re
 BURST_KEYS = frozenset({"enter", "leave", "loss_bad"})
 # Rules whose next send instant is a time (the others cross a state threshold).
 TIMED = ("periodic", "random", "self")
+# The coarsest quantisation: the payload is rounded to multiples of quantum, so a value
+# below quantum / 2 is sent as 0. x_d beyond solver.desired_limit (1e6 by default) stops a
+# run, so a quantum above it zeroes nearly every message a run can carry (1e300 zeroed all).
+QUANTUM_MAX = 1e6
 # Two instants closer than this are one (the event location is good to ~1e-10 s).
 TIME_TOL = 1e-9
 
@@ -250,6 +254,10 @@ class Link(eqx.Module):
                                 f"{delay:g}")
         loss = number("loss", 0.0, ge=0, le=1)
         quantum = number("quantum", 0.0, ge=0)
+        if quantum > QUANTUM_MAX:
+            raise ScenarioError(f"{field}.quantum = {quantum:g}: expected at most "
+                                f"{QUANTUM_MAX:g} (it rounds every value below half of it to "
+                                "0: every message would be 0)")
         beta = number("beta", 1.0, gt=0)
         theta = number("theta", 1.0, gt=0)
         eta0 = number("eta0", 0.0, ge=0)

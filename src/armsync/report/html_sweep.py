@@ -99,16 +99,33 @@ def _table(folder: Path, manifest: dict):
 
     joined = folder / "runs.parquet"
     if joined.is_file():
-        return pd.read_parquet(joined), None
+        return _read(joined, "rewrite it from the chunks"), None
     chunks = sorted((folder / "chunks").glob("chunk-*.parquet"))
     if not chunks:
         raise ArmsyncError(f"{str(folder)!r}: sweep.json but no runs.parquet and no chunks: "
                            "the sweep has not run a chunk yet; rerun `armsync batch` with "
                            "the same --out to resume")
-    table = pd.concat([pd.read_parquet(p) for p in chunks], ignore_index=True)
+    table = pd.concat([_read(p, "run that chunk again") for p in chunks], ignore_index=True)
     return table, (f"unfinished sweep: {len(table)} of {manifest.get('n_runs', '?')} runs "
                    f"({len(chunks)} of {manifest.get('n_chunks', '?')} chunks); rerun "
                    "`armsync batch` with the same --out to finish it")
+
+
+def _read(path: Path, repair: str):
+    """A Parquet table of the sweep, or ArmsyncError naming the file where it is cut short
+    (a copy or a disk that filled up) or not Parquet: ``repair`` says what rerunning the
+    sweep does about it."""
+    import pandas as pd
+    import pyarrow as pa
+
+    try:
+        return pd.read_parquet(path)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise ArmsyncError(
+            f"{str(path)!r} ({path.stat().st_size:,} bytes) is not a readable Parquet table "
+            f"(truncated or damaged: {exc}); expected the table `armsync batch` writes; "
+            f"rerun `armsync batch` with the same scenario, --vary and --out to {repair}"
+        ) from None
 
 
 def _facts(manifest: dict, rows: int) -> list[dict]:

@@ -16,7 +16,7 @@ import tomli_w
 
 from armsync.errors import ScenarioError
 from armsync.scenario.edit import table_toml
-from armsync.scenario.schema import scenario_text, with_absolute_paths
+from armsync.scenario.schema import parse_toml, scenario_text, with_absolute_paths
 
 __all__ = ["STARTER", "check_name", "init_scenario"]
 
@@ -68,10 +68,7 @@ def init_scenario(name: str, *, source: str | Path | None = None) -> str:
         text = resources.files(package).joinpath(folder, f"{STARTER}.toml").read_text()
         return _renamed(text, name)
     text, label = scenario_text(source)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{label}: not valid TOML: {exc}") from None
+    data = parse_toml(text, label)
     is_file = Path(label).is_file()
     origin = "the file" if is_file else "the built-in scenario"
     header = f"# Made by `armsync init {name}` from {origin} {label}.\n#\n"

@@ -23,7 +23,8 @@ from armsync.desired import Trajectory
 from armsync.errors import ArmsyncError, ScenarioError
 from armsync.graph import Digraph
 from armsync.robots import AbstractArm, robot_from_table, stack_arms
-from armsync.validate import FAILED, Problems, unknown_keys
+from armsync.validate import (FAILED, MAX_JOINT_VALUE, MAX_NESTING, MAX_TIME, Problems,
+                              check_nesting, unknown_keys)
 from armsync.schedules import Schedule
 from armsync.engine import SAVE_MODES, Network, SolverOptions, singular_start
 from armsync.engine.single import SAVE_GRID_SLACK, first_work_flag, segment_ends
@@ -174,13 +175,25 @@ def load_scenario(source: str | Path | Mapping) -> Scenario:
     if isinstance(source, Mapping):
         return scenario_from_dict(source, source_name="<dict>")
     text, name = scenario_text(source)
+    data = parse_toml(text, name)
+    if Path(name).is_file():
+        data = with_absolute_paths(data, Path(name).resolve().parent)
+    return scenario_from_dict(data, source_name=name)
+
+
+def parse_toml(text: str, name: str) -> dict:
+    """The table of the TOML ``text`` (of the scenario ``name``), or ScenarioError: not
+    valid TOML, or tables and arrays nested deeper than ``MAX_NESTING`` levels."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{name}: not valid TOML: {exc}") from None
-    if Path(name).is_file():
-        data = with_absolute_paths(data, Path(name).resolve().parent)
-    return scenario_from_dict(data, source_name=name)
+    except RecursionError:  # deeper than the parser follows (Python's recursion limit)
+        data = {}
+        for _ in range(MAX_NESTING):
+            data = {"nested": data}
+    check_nesting(data, name, error=ScenarioError)
+    return data
 
 
 def with_absolute_paths(data: dict, folder: Path) -> dict:
@@ -236,6 +249,7 @@ def scenario_from_dict(data: Mapping, *, source_name: str = "<dict>") -> Scenari
     """Validate a parsed scenario. Raises one ScenarioError that lists every problem found
     (``errors``, one message each): each section is checked on its own, and a section that
     needs one that failed (the agents need the robots) is skipped, not reported twice."""
+    check_nesting(data, f"scenario {source_name}", error=ScenarioError)
     token = _VALIDATING.set(True)
     try:
         return _build(dict(data), source_name)
@@ -260,6 +274,10 @@ def _build(data: dict, source_name: str) -> Scenario:
 
     robots = problems.attempt(parse_robots, data)
     agents = FAILED if robots is FAILED else problems.attempt(parse_agents, data, robots)
+    for i, q in enumerate([] if agents is FAILED else agents[2]):  # MAX_JOINT_VALUE's note
+        problems.add([f"agents[{i + 1}].q0[{j + 1}] = {v:g}: expected |q0| <= "
+                      f"{MAX_JOINT_VALUE:g} (rad or m)" for j, v in enumerate(q)
+                      if abs(v) > MAX_JOINT_VALUE])
     # The graph needs only how many agents there are, which the [[agents]] tables say
     # even when a robot is bad.
     n_agents = agent_count(data)
@@ -317,6 +335,11 @@ def _horizon(data: dict) -> tuple[float, float]:
     sim = read_table(data, "simulation", "simulation", SIMULATION_KEYS)
     t0 = read_number(sim, "t0", "simulation", default=0.0)
     t1 = read_number(sim, "t1", "simulation")
+    for key, value in (("t0", t0), ("t1", t1)):
+        if abs(value) > MAX_TIME:  # see armsync.validate.MAX_TIME
+            raise ScenarioError(f"simulation.{key} = {value:g} s: expected |{key}| <= "
+                                f"{MAX_TIME:g} s (float64 times there resolve no time value "
+                                "shorter than 0.125 s)")
     if not t1 > t0:
         raise ScenarioError(f"simulation.t1 = {t1:g}: expected a time after t0 = {t0:g}")
     return t0, t1

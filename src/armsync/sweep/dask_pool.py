@@ -53,8 +53,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from armsync.errors import ArmsyncError
 from armsync.validate import is_integral
 
-__all__ = ["ArmsyncWorkerSetup", "ChunkRunner", "dask_setup", "plain_scheduler_warning",
-           "usable_cores"]
+__all__ = ["ArmsyncWorkerSetup", "ChunkRunner", "check_scheduler_address", "dask_setup",
+           "plain_scheduler_warning", "usable_cores"]
 
 PRELOAD = __name__
 # How long to wait for an existing scheduler to answer and to have a worker.
@@ -101,9 +101,8 @@ class ChunkRunner:
                  retries: int = 3, log=print):
         if workers is not None and not (is_integral(workers) and workers >= 1):
             raise ArmsyncError(f"--workers {workers!r}: expected an integer >= 1")
-        if scheduler is not None and not (isinstance(scheduler, str) and scheduler.strip()):
-            raise ArmsyncError(f"--scheduler {scheduler!r}: expected a scheduler address, "
-                               "e.g. tcp://127.0.0.1:8786")
+        if scheduler is not None:
+            check_scheduler_address(scheduler)
         if not (is_integral(retries) and retries >= 0):
             raise ArmsyncError(f"retries {retries!r}: expected an integer >= 0")
         self.workers = None if workers is None else int(workers)
@@ -337,6 +336,34 @@ class ArmsyncWorkerSetup(WorkerPlugin):
 
         ensure_configured()
 
+
+
+def check_scheduler_address(address) -> str:
+    """``address`` (``--scheduler``) if it reads as a Dask scheduler's address,
+    SCHEME://HOST:PORT (SCHEME one of Dask's comm backends, tcp:// where left out; PORT in
+    1..65535), else ArmsyncError naming it: before, 'not a url' was tried as a host for 20 s
+    and ended in a traceback."""
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+    from distributed.comm.registry import backends
+
+    expected = "expected a scheduler address SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    if not isinstance(address, str) or not address.strip():
+        raise ArmsyncError(f"--scheduler {address!r}: {expected}")
+    try:
+        scheme, location = parse_address(address)
+        if scheme not in backends:
+            raise ValueError(f"unknown scheme {scheme!r}; Dask knows "
+                             f"{', '.join(sorted(backends))}")
+        if scheme != "inproc":  # in-process addresses have no port
+            host, port = parse_host_port(location)
+            if not host or any(ch.isspace() for ch in host):
+                raise ValueError(f"host {host!r} is not a host name or address")
+            if not 1 <= int(port) <= 65535:
+                raise ValueError(f"port {port} is outside 1..65535")
+    except (ValueError, TypeError) as exc:
+        raise ArmsyncError(f"--scheduler {address!r}: {exc}; {expected}") from None
+    return address
 
 
 def plain_scheduler_warning(address: str) -> str | None:

@@ -176,6 +176,10 @@ def run_sweep(scenario: Scenario, varies: list[Vary], out_dir, *, runs: int = 1,
     if time_budget is not None and not (is_real(time_budget) and math.isfinite(time_budget)
                                         and time_budget > 0):
         raise ScenarioError(f"--time-budget {time_budget!r}: expected a number of seconds > 0")
+    if scheduler is not None:  # its form, before anything is planned or written
+        from armsync.sweep.dask_pool import check_scheduler_address
+
+        check_scheduler_address(scheduler)
     check_sweep_folder(out_dir)
     plan = plan_sweep(scenario, varies, runs=runs, seed=seed)
     out = _output_folder(out_dir)
