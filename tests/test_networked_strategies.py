@@ -188,3 +188,21 @@ def test_a_batch_member_with_a_send_due_at_t1_ends_at_t1():
                            q0=scenario.q0, dq0=scenario.dq0, solver=scenario.solver,
                            save="metrics")
     assert np.all(batch.t_end == 2.0) and not np.isnan(batch.error).any()
+
+
+def test_the_dynamic_rule_counts_its_sends_held_back_by_the_minimum_interval():
+    """Issue 27 item 5: at_min_interval counts, per receiving channel, each logged send
+    exactly min_interval after that channel's previous one (message 0 at t0 the first),
+    for every rule that min_interval holds back: the dynamic rule's too (it was 0). With
+    threshold 0 every send after message 0 waits out min_interval."""
+    text = scenario_text('send = "dynamic"\nthreshold = 0.0\nbeta = 1.0\ntheta = 1.0\n'
+                         'min_interval = 0.01')
+    result = run_scenario(load_scenario(tomllib.loads(text)))
+    assert result.status.ok
+    log = result.communication
+    summary = log.summary()["leader"]
+    # each of the 3 leader channels: message 0 (counted in sent, not in the log) and 200
+    # sends held back, at 0.01, ..., 2.00 s
+    assert summary["channels"] == 3 and summary["sent"] == 3 * 201
+    assert summary["at_min_interval"] == 3 * 200
+    assert log.at_min_interval()[log.of_kind("leader")].tolist() == [200.0] * 3

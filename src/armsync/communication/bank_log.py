@@ -14,6 +14,10 @@ import numpy as np
 from armsync.communication.bank import DELIVERED, IN_FLIGHT, LOST
 from armsync.communication.log import CommunicationLog
 
+# Rules that send at a crossing (event, dynamic) or a computed time (self) but never sooner
+# than min_interval after the last message: a send exactly that far apart was held back.
+HELD_RULES = ("event", "dynamic", "self")
+
 
 def banks_log(banks, states, channels, rate: float, run, guarantees=None) -> CommunicationLog:
     """The log of ``banks`` (leader's, neighbours') with their final ``states`` (dicts of
@@ -34,8 +38,9 @@ def banks_log(banks, states, channels, rate: float, run, guarantees=None) -> Com
                          else np.asarray(st["delivered"]) + 1)
         lost.append(np.zeros(bank.n_channels) if bank.link.streams else np.asarray(st["lost"]))
         streamed.append(np.full(bank.n_channels, seconds if bank.link.streams else 0.0))
+        # The rules whose sends min_interval holds back (at_min_interval counts them).
         spacing.append(np.full(bank.n_channels, float(bank.link.min_interval)
-                               if rule == "event" else np.nan))
+                               if rule in HELD_RULES else np.nan))
     messages = bank_messages([bank.n_channels for bank in banks], run)
     return CommunicationLog(channels=tuple(channels), rate=rate, duration=duration,
                             t0=run.t0, min_interval=np.concatenate(spacing),
