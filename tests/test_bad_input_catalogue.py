@@ -213,14 +213,17 @@ CATALOGUE = [
                                   "(the last moving link) end in 2 leaves, so the tool link "
                                   "is ambiguous; set robots.arm_a.tip to one of 'link2', "
                                   "'camera', 'tool'"),
-    ("show paper-fig4 --set agents[2].x0=[5,0]", "agents[2].x0 = [5.0, 0.0]: "
-                                                 "robots.arm_b's inverse kinematics did not "
-                                                 "converge"),
+    ("show paper-fig4 --set agents[2].x0=[5,0]", "agents[2].x0 = [5.0, 0.0]: robots.arm_b "
+                                                 "cannot reach it: it is 5 m from the base, "
+                                                 "beyond the arm's reach (2.67 m)"),
+    ("show paper-fig4 --set agents[2].x0=[0.01,0]", "agents[2].x0 = [0.01, 0.0]: "
+                                                    "robots.arm_b's inverse kinematics did "
+                                                    "not converge"),
     ("run paper-fig4 --out o --set agents[1].x0=[1,2,3]", "agents[1].x0 has 3 entries; "
                                                           "expected 2, one per coordinate"),
     ("show paper-fig4 --set agents[1].q0_guess=[0,1]", "agents[1].q0_guess: only with x0"),
-    ("ik paper-fig4 9 9", "X = [9.0, 9.0]: robots.arm_a's inverse kinematics did not "
-                          "converge from the default guess and 16 more seeds"),
+    ("ik paper-fig4 9 9", "X = [9.0, 9.0]: robots.arm_a cannot reach it: it is 12.73 m from "
+                          "the base, beyond the arm's reach (2.7 m)"),
     ("ik panda-fig4 0.1 0.2", "X has 2 entries; expected 3, one per coordinate of the task "
                               "'position'"),
     # --- issue 27 item 11: files, CLI, numbers ---

@@ -95,11 +95,18 @@ def test_the_solution_is_deterministic():
     ({"agents[1].x0": [2.0, float("nan")]}, "agents[1].x0 = [2.0, nan]: entries must be "
                                             "finite"),
     ({"agents[1].x0": "near"}, "agents[1].x0 = 'near': expected a list of 2 numbers"),
-    ({"agents[3].x0": [5.0, 0.0]}, "agents[3].x0 = [5.0, 0.0]: robots.arm_a's inverse "
+    ({"agents[3].x0": [5.0, 0.0]}, "agents[3].x0 = [5.0, 0.0]: robots.arm_a cannot reach it: "
+                                   "it is 5 m from the base, beyond the arm's reach (2.7 m)"),
+    ({"agents[3].x0": [1e308, 1e308]}, "agents[3].x0 = [1e+308, 1e+308]: robots.arm_a cannot "
+                                       "reach it: it is 1.414e+308 m from the base"),
+    # Inside the reach but not in the annulus |l1 - l2| <= |x| of a 2-link arm: solved, and
+    # the residual that remains is named.
+    ({"agents[1].x0": [0.1, 0.0]}, "agents[1].x0 = [0.1, 0.0]: robots.arm_a's inverse "
                                    "kinematics did not converge from the default guess and 16 "
-                                   "more seeds: the residual |h(q) - x0| is 2.3 m (tolerance "
-                                   "1e-09); it is 5 m from the base, beyond the arm's reach "
-                                   "(2.7 m)"),
+                                   "more seeds: the residual |h(q) - x0| is 0.2 m (tolerance "
+                                   "1e-09); no joint angles within the joint limits were found"),
+    ({"agents[1].x0": PLANAR_X0, "agents[1].q0_guess": [1e7, 0.0]},
+     "agents[1].q0_guess[1] = 1e+07: expected |q0_guess| <= 1e+06 (rad or m)"),
     ({"agents[1].x0": [0.1, 0.0], "agents[1].q0_guess": [0.5, 0.5]},
      "agents[1].x0 = [0.1, 0.0]: robots.arm_a's inverse kinematics did not converge from "
      "q0_guess = [0.5, 0.5]: the residual |h(q) - x0| is 0.2 m"),
@@ -144,8 +151,10 @@ def test_cli_set_x0_through_show(capsys):
 
 
 @pytest.mark.parametrize("argv, expected", [
-    (["ik", "paper-fig4", "5", "0"], "X = [5.0, 0.0]: robots.arm_a's inverse kinematics did "
-                                     "not converge"),
+    (["ik", "paper-fig4", "5", "0"], "X = [5.0, 0.0]: robots.arm_a cannot reach it: it is 5 m "
+                                     "from the base, beyond the arm's reach (2.7 m)"),
+    (["ik", "paper-fig4", "0.1", "0"], "X = [0.1, 0.0]: robots.arm_a's inverse kinematics did "
+                                       "not converge from the default guess and 16 more seeds"),
     (["ik", "paper-fig4", "1", "2", "3"], "X has 3 entries; expected 2"),
     (["ik", "paper-fig4", "1", "2", "--agent", "7"], "--agent 7: expected an agent in 1..6"),
     (["ik", "paper-fig4", "1", "2", "--guess", "0.1"], "--guess 0.1: expected 2 finite "

@@ -34,7 +34,8 @@ armsync ik panda-fig4 0.05 0.1 0.5 --agent 2        # a redundant arm: one of ma
 
 
 def _cmd_ik(args) -> int:
-    from armsync.robots.ik import IK_TOL, SEEDS, check_point, solve_ik, unreached
+    from armsync.robots.ik import (IK_TOL, SEEDS, beyond_reach, check_point, solve_ik,
+                                   unreached)
     from armsync.scenario.start import residual_unit
 
     scenario = load_with_overrides(args)
@@ -50,6 +51,9 @@ def _cmd_ik(args) -> int:
         if guess.size != arm.n_dof or not np.all(np.isfinite(guess)):
             raise ScenarioError(f"--guess {' '.join(map(str, args.guess))}: expected "
                                 f"{arm.n_dof} finite numbers, one per joint of robots.{robot}")
+    far = beyond_reach(arm, x)
+    if far is not None:
+        raise ScenarioError(f"X = {x.tolist()}: robots.{robot} cannot reach it: {far}")
     solution = solve_ik(arm, x, guess)
     units = residual_unit(arm)
     if not solution.converged:

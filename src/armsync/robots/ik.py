@@ -34,8 +34,8 @@ import numpy as np
 from armsync.errors import RobotError
 from armsync.robots.base import AbstractArm
 
-__all__ = ["IK_MAX_STEPS", "IK_TOL", "IkSolution", "check_point", "default_guess", "solve_ik",
-           "unreached"]
+__all__ = ["IK_MAX_STEPS", "IK_TOL", "IkSolution", "beyond_reach", "check_point",
+           "default_guess", "solve_ik", "unreached"]
 
 # |h(q) - x| [m, or rad for an orientation coordinate] at which q is a solution. Newton's
 # steps converge quadratically near a regular solution, so reaching it costs one or two
@@ -125,13 +125,26 @@ def solve_ik(arm: AbstractArm, x, guess=None) -> IkSolution:
     return best
 
 
+def _free_revolute(arm: AbstractArm, lower, upper) -> np.ndarray:
+    """(n,) True for the revolute joints without limits (continuous ones included)."""
+    revolute = np.asarray(arm.prismatic_joints(), float) == 0
+    return revolute & ~np.isfinite(lower) & ~np.isfinite(upper)
+
+
+def _wrap(q, free):
+    return np.where(free, np.mod(q + np.pi, 2 * np.pi) - np.pi, q)
+
+
+@np.errstate(all="ignore")  # a step that overflows is rejected, not reported by NumPy
 def _solve_from(arm: AbstractArm, x, guess) -> IkSolution:
     """Damped least squares from ``guess`` (module docstring)."""
     x = np.asarray(x, float)
     q = np.array(guess, dtype=float)
     start = q.copy()
     lower, upper = _limits(arm)
-    q = np.clip(q, lower, upper)
+    free = _free_revolute(arm, lower, upper)
+    # A guess of many turns is the same guess wrapped, without its float64 round-off.
+    q = np.clip(_wrap(q, free), lower, upper)
     r, jac = (np.asarray(a) for a in _evaluate(arm, q, x))
     norm = float(np.linalg.norm(r))
     mu2, steps = MU0, 0
@@ -151,27 +164,38 @@ def _solve_from(arm: AbstractArm, x, guess) -> IkSolution:
             mu2 = max(mu2 / 10.0, 1e-300)
         else:
             mu2 *= 10.0
-    revolute = np.asarray(arm.prismatic_joints(), float) == 0
-    free = revolute & ~np.isfinite(lower) & ~np.isfinite(upper)
-    q = np.where(free, np.mod(q + np.pi, 2 * np.pi) - np.pi, q)
+    q = _wrap(q, free)
     tool = np.asarray(arm.position(q))
     residual = float(np.linalg.norm(np.asarray(arm.task_difference(tool, x))))
     return IkSolution(q=q, x=x, tool=tool, residual=residual, steps=steps, guess=start,
                       converged=residual <= IK_TOL)
 
 
+def beyond_reach(arm: AbstractArm, x) -> str | None:
+    """Where the task point ``x`` is farther from the arm's base than its reach
+    (:meth:`AbstractArm.reach`, an upper bound), that in words; else None (also for a model
+    that does not know its reach)."""
+    reach = arm.reach()
+    if reach is None:
+        return None
+    # The point's coordinates are the task's lengths (a pose's angles left out).
+    point = np.asarray(x, float)[np.asarray(arm.task_units()) == "m"]
+    base = np.asarray(getattr(arm, "base_translation", np.zeros(3)), float)[:point.size]
+    offset = point - base
+    scale = float(np.max(np.abs(offset), initial=0.0))
+    # Scaled first: the norm of [1e200, 1e200] overflows.
+    distance = 0.0 if scale == 0 else scale * float(np.linalg.norm(offset / scale))
+    if distance <= float(reach):
+        return None
+    return f"it is {distance:.4g} m from the base, beyond the arm's reach ({float(reach):.4g} m)"
+
+
 def unreached(arm: AbstractArm, solution: IkSolution) -> str:
     """Why ``solution`` did not converge, in words, for a message: the point beyond the
-    arm's reach where the model knows its reach, else the residual that remains."""
-    reach = arm.reach()
-    # The point's coordinates are the task's lengths (a pose's angles left out).
-    point = solution.x[np.asarray(arm.task_units()) == "m"]
-    base = np.asarray(getattr(arm, "base_translation", np.zeros(3)), float)[:point.size]
-    if reach is not None:
-        distance = float(np.linalg.norm(point - base))
-        if distance > float(reach):
-            return (f"it is {distance:.4g} m from the base, beyond the arm's reach "
-                    f"({float(reach):.4g} m)")
+    arm's reach where the model knows its reach, else that no solution was found."""
+    far = beyond_reach(arm, solution.x)
+    if far is not None:
+        return far
     return ("no joint angles within the joint limits were found that reach it (a point out "
             "of reach, or one that another q0_guess reaches)")
 

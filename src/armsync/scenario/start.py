@@ -14,7 +14,8 @@ import numpy as np
 
 from armsync.errors import ScenarioError
 from armsync.robots import AbstractArm
-from armsync.robots.ik import IK_TOL, SEEDS, check_point, solve_ik, unreached
+from armsync.robots.ik import IK_TOL, SEEDS, beyond_reach, check_point, solve_ik, unreached
+from armsync.validate import MAX_JOINT_VALUE
 
 __all__ = ["START_KEYS", "initial_q", "residual_unit"]
 
@@ -48,9 +49,17 @@ def initial_q(spec: Mapping, arm: AbstractArm, path: str, robot: str) -> np.ndar
     guess = None
     if "q0_guess" in spec:
         guess = read_vector(spec["q0_guess"], f"{path}.q0_guess", arm.n_dof)
+        for j, v in enumerate(guess):  # as q0 (MAX_JOINT_VALUE's note)
+            if abs(v) > MAX_JOINT_VALUE:
+                raise ScenarioError(f"{path}.q0_guess[{j + 1}] = {v:g}: expected "
+                                    f"|q0_guess| <= {MAX_JOINT_VALUE:g} (rad or m)")
+    far = beyond_reach(arm, x0)
+    if far is not None:  # known without solving anything
+        raise ScenarioError(f"{path}.x0 = {x0.tolist()}: robots.{robot} cannot reach it: {far}")
     solution = solve_ik(arm, x0, guess)
     if not solution.converged:
-        start = (f"from q0_guess = {np.round(solution.guess, 6).tolist()}" if guess is not None
+        shown = [float(f"{v:.6g}") for v in solution.guess]
+        start = (f"from q0_guess = {shown}" if guess is not None
                  else f"from the default guess and {SEEDS} more seeds")
         raise ScenarioError(
             f"{path}.x0 = {x0.tolist()}: robots.{robot}'s inverse kinematics did not converge "
