@@ -43,9 +43,12 @@ def test_a_start_outside_the_limits_is_reported_at_t0():
 
 
 # --- placed on the solver's values: a run crossing its limit -------------------------------
-# Measured: the crossing of the RP arm's slide at 0.01 s saving is 2.0e-9 s from the one of
-# the same run saved every 1e-5 s (where the interpolant's error, h^4, is 1e-12 smaller);
-# linear interpolation was 3.2e-6 s off. 1e-8 s leaves margin and still fails the latter.
+# Measured on the RP arm's slide (0.1886 s), against the same run saved every 1e-5 s: the
+# crossing re-simulated over its save interval (scenario.run.refined_crossings) is 1.4e-11 s
+# off at 0.01 s saving; on the saved instants alone (cubic Hermite in q, dq, the fallback for
+# a law with a state) 2.0e-9 s; linear interpolation (before) 3.2e-6 s. The tolerances leave
+# a decade of margin and still fail the method before each.
+REFINED_TOL = 1e-10
 HERMITE_TOL = 1e-8
 
 
@@ -60,7 +63,7 @@ def rp_limit_table(path, save_dt):
             "simulation": {"t1": 0.3}, "output": {"save_dt": save_dt}}
 
 
-def test_a_crossing_is_placed_on_the_solver_values_to_1e_8_s(tmp_path):
+def test_a_crossing_is_placed_to_1e_10_s(tmp_path):
     from test_units import RP_URDF
 
     from armsync.scenario import scenario_from_dict
@@ -72,7 +75,13 @@ def test_a_crossing_is_placed_on_the_solver_values_to_1e_8_s(tmp_path):
     (got,), (reference,) = coarse.joint_limits, fine.joint_limits
     assert (got["joint"], got["name"], got["limit"]) == (2, "slide", "upper")
     assert 0.18 < reference["t"] < 0.19
-    assert abs(got["t"] - reference["t"]) < HERMITE_TOL
+    assert abs(got["t"] - reference["t"]) < REFINED_TOL
+    inf = np.full((1, 2), np.inf)
+    lower, upper = -inf, np.array([[np.inf, 0.3]])
+    (saved,) = joint_limit_crossings(coarse.t, coarse.q, lower, upper, dq=coarse.dq)
+    assert REFINED_TOL < abs(saved["t"] - reference["t"]) < HERMITE_TOL
+    (linear,) = joint_limit_crossings(coarse.t, coarse.q, lower, upper)
+    assert abs(linear["t"] - reference["t"]) > 100 * HERMITE_TOL
 
 
 def test_hermite_crossing_is_exact_for_a_cubic():

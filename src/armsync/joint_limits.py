@@ -6,11 +6,12 @@ each agent and joint, the first instant its coordinate leaves [lower, upper], fo
 saved trajectory and placed on the cubic Hermite interpolant of q between the two saved
 instants around the crossing (their q and dq, the solver's own values there), by
 bisection to round-off. The interpolant's error is h^4 max|q^(4)| / 384 over a save
-interval h; the crossing time is off by about that over |dq| there, so by save_dt^4.
-Measured (tests/test_joint_limits.py, an RP arm's slide at 0.19 s): 2.0e-9 s from the same
-run saved every 1e-5 s, at save_dt = 0.01 s, where linear interpolation was 3.2e-6 s off;
-a smaller save_dt tightens it (1e-3 s: about 1e-4 as much). Without dq (a Result built by
-hand) the crossing is placed by linear interpolation, to the save interval's resolution.
+interval h; the crossing time is off by about that over |dq| there, so by save_dt^4:
+2.0e-9 s at save_dt = 0.01 s on the crossing of tests/test_joint_limits.py, where linear
+interpolation was 3.2e-6 s off. :func:`armsync.scenario.run.refined_crossings` then
+re-simulates that save interval (for a law without a state of its own) and places the
+crossing on it to 1.4e-11 s there. Without dq (a Result built by hand) the crossing is
+placed by linear interpolation, to the save interval's resolution.
 """
 
 from __future__ import annotations

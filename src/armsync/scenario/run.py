@@ -15,6 +15,7 @@ import numpy as np
 
 from armsync.control.pinning import PinningControl
 from armsync.engine import simulate
+from armsync.errors import SimulationError
 from armsync.joint_limits import joint_limit_crossings
 from armsync.result import Result, json_default
 from armsync.robots.urdf import joint_names
@@ -45,14 +46,14 @@ def run_scenario(scenario: Scenario, *, progress: bool = False) -> Result:
         progress=progress,
         metadata=run_metadata(scenario, control),
     )
-    return _with_joint_limits(result, scenario, network.arms)
+    return _with_joint_limits(result, scenario, network, control)
 
 
 def run_metadata(scenario: Scenario, control=None) -> dict:
     """What produced a run, as plain JSON data (lists, not tuples or arrays, so that a
     result read back from its file has equal metadata).
 
-    Keys: scenario, source, description, law, inverse, damping, sliding, lam, c, k (per
+    Keys: scenario, source, description, law, inverse, damping, sliding, lambda, c, k (per
     agent), pinned (1-based), schedule (its summary), work_intervals ((m, 2) work time on
     the horizon [s], exact), settle_time, versions, label, scenario_toml (the scenario as
     TOML, :func:`armsync.scenario.edit.scenario_toml`), edges ([from, to], 1-based: agent
@@ -74,7 +75,8 @@ def run_metadata(scenario: Scenario, control=None) -> dict:
         inverse=spec.inverse,
         damping=spec.damping if spec.inverse == "damped" else None,
         sliding=spec.sliding,
-        lam=spec.lam,
+        # the file's spelling, as in TOML (lam is the Python name: lambda is a keyword)
+        **{"lambda": spec.lam},
         c=spec.c,
         k=spec.k.tolist(),
         pinned=[int(i) + 1 for i in spec.pinned.nonzero()[0]],
@@ -152,17 +154,58 @@ def manipulability_units(arms) -> str | None:
     return f"m{p}" if p != 1 else "m"
 
 
-def _with_joint_limits(result: Result, scenario: Scenario, arms) -> Result:
+# Save subintervals of the re-simulated save interval around a joint-limit crossing: the
+# Hermite interpolant's error falls by this to the 4th (1.7e7), below the solver's error.
+REFINE_SUBINTERVALS = 64
+
+
+def _with_joint_limits(result: Result, scenario: Scenario, network, control) -> Result:
     """The result with the joints that left their URDF limits (arms that have limits and
-    a saved trajectory only)."""
+    a saved trajectory only), each first crossing placed by :func:`refined_crossings`."""
+    arms = network.arms
     lower, upper = getattr(arms, "lower", None), getattr(arms, "upper", None)
     if lower is None or not result.has_trajectory:
         return result
     names = [joint_names(scenario.raw["robots"][r], f"robots.{r}")
              for r in scenario.robot_names]
-    crossings = joint_limit_crossings(result.t, result.q, np.asarray(lower), np.asarray(upper),
-                                      names, dq=result.dq)
+    lower, upper = np.asarray(lower), np.asarray(upper)
+    crossings = joint_limit_crossings(result.t, result.q, lower, upper, names, dq=result.dq)
+    crossings = refined_crossings(crossings, result, scenario, network, control,
+                                  lower, upper, names)
     return dataclasses.replace(result, joint_limits=crossings)
+
+
+def refined_crossings(crossings, result, scenario, network, control, lower, upper, names):
+    """The crossings placed again on a re-simulation of their save interval: for each save
+    interval [t_k-1, t_k] holding first crossings, the closed loop is solved afresh from
+    the saved state at t_k-1 with the run's solver options, saved :data:`REFINE_SUBINTERVALS`
+    times as often, and the crossing is found on that (cubic Hermite, bisection). Only for
+    a law without a state of its own (the saved q, dq are then the whole state); for one
+    with a state (held messages, an observer), or where the short run fails or does not
+    cross, the crossing stays where the saved instants put it."""
+    if control.state_size(network) > 0 or not crossings:
+        return crossings
+    out = [dict(c) for c in crossings]
+    brackets = {}
+    for index, c in enumerate(out):
+        k = int(np.searchsorted(result.t, c["t"], side="left"))
+        if 0 < k < result.t.size:
+            brackets.setdefault(k, []).append(index)
+    for k, members in brackets.items():
+        t_a, t_b = float(result.t[k - 1]), float(result.t[k])
+        try:
+            short = simulate(network, control, scenario.schedule, scenario.desired, (t_a, t_b),
+                             q0=result.q[k - 1], dq0=result.dq[k - 1], solver=scenario.solver,
+                             save_dt=(t_b - t_a) / REFINE_SUBINTERVALS)
+        except SimulationError:
+            continue
+        found = {(f["agent"], f["joint"], f["limit"]): f["t"]
+                 for f in joint_limit_crossings(short.t, short.q, lower, upper, names,
+                                                dq=short.dq)}
+        for index in members:
+            c = out[index]
+            c["t"] = found.get((c["agent"], c["joint"], c["limit"]), c["t"])
+    return sorted(out, key=lambda d: (d["t"], d["agent"], d["joint"]))
 
 
 def label(scenario: Scenario) -> str:
