@@ -187,3 +187,14 @@ def test_design_layer_imports_no_scenario_or_report():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_design_json_says_lambda_as_the_scenario_does(fig4_report, tmp_path):
+    """Issue 27 item 2: one spelling in files: design.json's checks and xi say "lambda"
+    (the TOML key), never "lam" (the Python name; the report dict keeps it)."""
+    write_design(fig4_report, tmp_path)
+    text = (tmp_path / "design.json").read_text()
+    assert '"lam"' not in text
+    saved = json.loads(text)
+    assert saved["checks"][0]["check"]["lambda"] == 37.0
+    assert fig4_report["checks"][0]["check"]["lam"] == 37.0

@@ -167,3 +167,21 @@ def test_the_observer_tables_are_reported_together():
     error = errors_of(raw)
     starts = sorted(e.split(" ")[0].rstrip(":") for e in error.errors)
     assert starts == ["control.leader.send", "control.observer.mu", "control.rate"], error.errors
+
+
+def test_lam_in_a_scenario_says_the_key_is_lambda(fig4_raw):
+    """Issue 27 item 2: ``lam`` (the Python name) in [control] names the key, lambda."""
+    raw = copy.deepcopy(fig4_raw)
+    raw["control"]["lam"] = raw["control"].pop("lambda")
+    error = errors_of(raw)
+    assert error.errors == ["control.lam: unknown field (did you mean 'lambda'?): the "
+                            "scenario's key is lambda, the paper's symbol; lam is only its "
+                            "Python name (ControlSpec.lam), lambda being a Python keyword"]
+
+
+def test_a_runs_metadata_says_lambda(fig4_raw):
+    """result.nc's metadata (Result.metadata) names lambda as the TOML does."""
+    from armsync.scenario.run import run_metadata
+
+    metadata = run_metadata(load_scenario("paper-fig4"))
+    assert metadata["lambda"] == 37 and "lam" not in metadata

@@ -159,12 +159,28 @@ def write_design(report: dict | DesignReport, out_dir) -> dict:
         path = path_inside(out, f"{file_component(synth.name)}.toml")
         write_text_atomic(path, scenario_toml(synth, header=header))
         files["scenario"] = str(path)
-    saved = _jsonable(report)
+    saved = file_spelling(_jsonable(report))
     saved["files"] = files
     write_json(out / "design.json", saved)
     write_text_atomic(out / "design.md", format_design(report) + "\n")
     files.update(json=str(out / "design.json"), markdown=str(out / "design.md"))
     return files
+
+
+def file_spelling(value):
+    """``value`` with every dict key ``"lam"`` written ``"lambda"``: the files say lambda,
+    as the scenario's TOML does (``lam`` is the Python name, ``lambda`` being a keyword)."""
+    if isinstance(value, dict):
+        return {("lambda" if key == "lam" else key): file_spelling(v)
+                for key, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [file_spelling(v) for v in value]
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return file_spelling({f.name: getattr(value, f.name)
+                              for f in dataclasses.fields(value)})
+    if callable(getattr(value, "to_dict", None)):
+        return file_spelling(value.to_dict())
+    return value
 
 
 def _jsonable(report: dict) -> dict:

@@ -37,6 +37,13 @@ def control_fields(data, graph: Digraph) -> dict:
 _STAND_INS = dict(lam=1.0, c=0.0, inverse="exact", damping=DEFAULT_DAMPING, sliding="error")
 
 
+# lam is the Python name of lambda (a keyword): ControlSpec.lam, PinningControl.lam; the
+# scenario (and every file and CLI line) says lambda.
+_PYTHON_SPELLING = ("control.lam: unknown field (did you mean 'lambda'?): the scenario's key "
+                    "is lambda, the paper's symbol; lam is only its Python name "
+                    "(ControlSpec.lam), lambda being a Python keyword")
+
+
 def control_draft(data, graph: Digraph) -> tuple[dict | None, list[str]]:
     """The [control] table checked whole: (the keyword arguments of ``schema.ControlSpec``,
     with a stand-in where a field failed; None when the table or its law is unusable,
@@ -53,7 +60,8 @@ def control_draft(data, graph: Digraph) -> tuple[dict | None, list[str]]:
     own_keys = LAW_KINDS[law].TABLE_KEYS
     c = dict(table)
     problems = Problems()
-    problems.add(unknown_keys(c, "control", CONTROL_KEYS | own_keys))
+    problems.add([_PYTHON_SPELLING if m.startswith("control.lam:") else m
+                  for m in unknown_keys(c, "control", CONTROL_KEYS | own_keys)])
     n = graph.n_agents
     fields = dict(law=law, options={key: c[key] for key in own_keys if key in c})
     fields["lam"] = problems.attempt(read_number, c, "lambda", "control", gt=0, le=GAIN_MAX)

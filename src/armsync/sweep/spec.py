@@ -156,6 +156,10 @@ def _check_field(field: str, text: str):
             f"--vary {text!r}: control.{channel.group(1)}.{channel.group(2)} cannot be varied; "
             f"expected control.{channel.group(1)}.NAME with NAME one of "
             f"{', '.join(CHANNEL_PARAMS)}")
+    if field == "control.lam":  # the Python name (a keyword) of the key control.lambda
+        raise ScenarioError(f"--vary {text!r}: unknown field 'control.lam' (did you mean "
+                            "'control.lambda'?): fields are the scenario's TOML paths; lam "
+                            "is only the Python name of lambda")
     raise ScenarioError(
         f"--vary {text!r}: unknown field {field!r}; expected control.k, control.k[I], "
         "control.lambda, control.c, desired.params.NAME, agents.q0, agents.dq0, "
