@@ -214,6 +214,8 @@ def _refine(t0, t1, agent, before, q0, dq0, q1, dq1, arms):
         q = ((2 * s**3 - 3 * s**2 + 1) * q0 + (s**3 - 2 * s**2 + s) * h[:, None] * dq0
              + (-2 * s**3 + 3 * s**2) * q1 + (s**3 - s**2) * h[:, None] * dq1)
         jac = arm.kinematics_rows([q[:, j] for j in range(n_dof)])[1]
+        # Unscaled: J_s of the watch (solver.singular_length) scales rows and columns by
+        # positive numbers, which moves neither the zero of det J nor its sign.
         return before * jacobian_measure(jac)
 
     def halve(_, bracket):
