@@ -119,7 +119,8 @@ def test_run_outputs_agree_with_each_other(csv_run):
     assert m["overall"]["max_error_after_t0"] == pytest.approx(
         error[t >= 1.25].max(), rel=CROSS_FILE_RTOL)
     lines = (out / "result.csv").read_text().splitlines()
-    assert lines[0] == "t,agent,x_1,x_2,xd_1,xd_2,error,work"
+    assert lines[0] == ("t [s],agent [1],x_1 [m],x_2 [m],xd_1 [m],xd_2 [m],error [m],"
+                        "work [1]")  # each header names its unit
     assert len(lines) == 1 + t.size * 6
 
 
@@ -272,8 +273,9 @@ def test_run_metrics_only_keeps_the_metrics_and_drops_the_trajectory(files, tmp_
                 "min_manipulability"):
         assert b["overall"][key] == pytest.approx(a["overall"][key], rel=CROSS_FILE_RTOL)
     with xr.open_dataset(reduced / "result.nc") as ds:
-        assert {"error", "effort", "manipulability", "work"} | PASSAGE_VARIABLES \
-            | LOG_VARIABLES | SCENARIO_VARIABLES == set(ds.data_vars)
+        # joint_units: the unit of each joint (from q0's shape; no task_units without x).
+        assert {"error", "effort", "manipulability", "work", "joint_units"} \
+            | PASSAGE_VARIABLES | LOG_VARIABLES | SCENARIO_VARIABLES == set(ds.data_vars)
     code, _, err = call("run", files["short"], "--out", tmp_path / "x", "--save", "metrics",
                         "--csv", "--quiet")
     assert code == 2 and "--csv needs the trajectory" in err
