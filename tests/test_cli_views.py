@@ -142,7 +142,13 @@ def test_show_toml_loads_back(name, tmp_path):
 
 
 COMMANDS = ("run", "batch", "compare", "design", "reproduce", "exosystem", "list", "show",
-            "init", "plot", "animate", "report")
+            "init", "plot", "animate", "report", "ik")
+
+
+def test_the_list_of_commands_is_the_parsers():
+    import argparse
+    subparsers = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    assert sorted(subparsers[0].choices) == sorted(COMMANDS)
 
 
 def test_every_command_documents_examples_and_the_top_level_the_exit_codes():
