@@ -3,8 +3,9 @@ table validated again (:meth:`armsync.scenario.schema.Scenario.replace`, ``--set
 
 A path names a key of the scenario file as written (docs/scenarios.md): ``control.c``,
 ``control.lambda``, ``solver.method``, ``simulation.t1``, ``control.neighbours.threshold``.
-``name[i]`` picks entry i (1-based, as every message counts agents) of an array of tables:
-``agents[2].q0``. ``agents.q0`` (no index) sets the key in every entry, in order, from a
+``name[i]`` picks entry i (1-based, as every message counts agents) of an array of tables,
+``agents[2].q0``, or of a list of values, ``agents[2].q0[1]`` (the first joint's angle) or
+``control.k[3]`` (a scalar ``k`` is first spread to one entry per agent). ``agents.q0`` (no index) sets the key in every entry, in order, from a
 value with one item per entry. Tables that are missing are created. The value None removes
 the key (its default applies again). Setting ``control.pinned`` removes ``control.pin_count``
 and the other way round (the file may hold only one of them); so does setting an agent's
@@ -68,9 +69,22 @@ def parse_path(path: str) -> list[tuple[str, int | None]]:
     return segments
 
 
+# Keys that hold a number or one number per agent: ``control.k[I]`` on a scalar k first
+# spreads it to one entry per [[agents]] table (the same gains: a scalar is every agent's).
+PER_AGENT = {("control", "k")}
+
+
 def set_path(table: dict, path: str, value) -> None:
     """Set ``path`` (module docstring) to ``value`` in ``table``, in place."""
-    _set(table, parse_path(path), plain_value(value, path), path, ())
+    segments = parse_path(path)
+    keys = tuple(key for key, _ in segments)
+    if keys in PER_AGENT and segments[-1][1] is not None:
+        parent = table.get(keys[0])
+        agents = table.get("agents")
+        if isinstance(parent, dict) and isinstance(parent.get(keys[1]), int | float) \
+                and not isinstance(parent.get(keys[1]), bool) and isinstance(agents, list):
+            parent[keys[1]] = [parent[keys[1]]] * len(agents)
+    _set(table, segments, plain_value(value, path), path, ())
 
 
 def _set(table: dict, segments, value, path: str, keys: tuple) -> None:
@@ -100,8 +114,18 @@ def _set(table: dict, segments, value, path: str, keys: tuple) -> None:
             raise ScenarioError(f"{path}: {where} is a value, not a table")
         _set(entry, rest, value, path, (*keys, key))
         return
+    if not rest and isinstance(entry, list) and not any(isinstance(e, dict) for e in entry):
+        # entry INDEX of a list of values (agents[2].q0[1], control.k[3])
+        if not 1 <= index <= len(entry):
+            raise ScenarioError(f"{path}: {where} has {len(entry)} entries; expected an index "
+                                f"in 1..{len(entry)}")
+        if value is None:
+            raise ScenarioError(f"{path}: an entry of {where} cannot be removed; give a value")
+        entry[index - 1] = value
+        return
     if not isinstance(entry, list) or not all(isinstance(e, dict) for e in entry):
-        raise ScenarioError(f"{path}: {where} is not an array of tables ([[{where}]])")
+        raise ScenarioError(f"{path}: {where} is not an array of tables ([[{where}]]) or a "
+                            "list of values")
     if not 1 <= index <= len(entry):
         raise ScenarioError(f"{path}: [[{where}]] has {len(entry)} entries; expected an index "
                             f"in 1..{len(entry)}")

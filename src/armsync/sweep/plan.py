@@ -117,6 +117,12 @@ def plan_sweep(scenario: Scenario, varies: list[Vary], *, runs: int = 1, seed: i
     redrawn = 0
     if any(_draws_q0(v) for v in varies):
         redrawn = _redraw_singular(scenario, varies, q0, rng)
+    # Every column holds the value the run uses, a path Scenario.replace takes
+    # (armsync.sweep.rows.scenario_of_row): agents[I].q0[J] the angle itself (not a
+    # perturbation's draw, after any redraw near singular).
+    for vary in varies:
+        if (idx := indexed_state(vary.field)) is not None:
+            columns[vary.field] = set_q[idx[0]][:, idx[1], idx[2]].copy()
     for which, arr in (("q0", q0), ("dq0", dq0)):
         if any(v.field == f"agents.{which}" for v in varies):
             for i in range(n_agents):
