@@ -496,8 +496,14 @@ def test_design_names_its_folder_within_100_characters_of_a_300_character_name(
     """The default --out of `armsync design` comes from the scenario's name: a 300-character
     name gives out/design-NAME with NAME cut to armsync.io.names.NAME_MAX (100) characters,
     not a file name past the system's 255 bytes."""
+    import armsync.report.design_report
+    import armsync.scenario.run
     from armsync.io.names import NAME_MAX
 
+    # design_report binds run_scenario when first imported, which may have been under
+    # another test's no_simulation: this test simulates
+    monkeypatch.setattr(armsync.report.design_report, "run_scenario",
+                        armsync.scenario.run.run_scenario)
     monkeypatch.chdir(tmp_path)
     raw = load_scenario("paper-fig4").raw
     (tmp_path / "long.toml").write_text(export_toml(load_scenario(
