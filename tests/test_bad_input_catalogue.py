@@ -529,11 +529,11 @@ def test_a_vary_list_of_100000_values_is_read_in_seconds():
     assert plan.n_runs == 100_000
 
 
-@pytest.mark.parametrize("full_at", ["result.csv", "result-wide.csv"])
+@pytest.mark.parametrize("full_at", ["result.nc", "result.csv", "result-wide.csv"])
 def test_a_disk_that_fills_up_mid_write_leaves_the_old_run_whole(full_at, tmp_path,
                                                                    monkeypatch, capsys):
-    """ENOSPC while the CSV tables are written (simulated: the writer puts part of the file
-    down, then raises OSError(ENOSPC)): exit 2 with "no space", the previous run folder
+    """ENOSPC while result.nc or the CSV tables are written (simulated: the writer puts part
+    of the file down, then raises OSError(ENOSPC)): exit 2 with "no space", the previous run folder
     byte for byte as it was, nothing left beside it (armsync.io.staged_folder)."""
     import errno
 
@@ -558,6 +558,22 @@ def test_a_disk_that_fills_up_mid_write_leaves_the_old_run_whole(full_at, tmp_pa
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
     monkeypatch.setattr(pd.DataFrame, "to_csv", filling)
+    import armsync.result
+    from armsync.io import atomic_write
+
+    real_netcdf = armsync.result.Result.save_netcdf
+
+    def netcdf_filling(result, path):  # the bytes of result.nc meet a full disk
+        if full_at != "result.nc":
+            return real_netcdf(result, path)
+
+        def write(tmp):
+            Path(tmp).write_bytes(b"\x89HDF\r\n")
+            raise OSError(errno.ENOSPC, "No space left on device", tmp)
+
+        return atomic_write(path, write)
+
+    monkeypatch.setattr(armsync.result.Result, "save_netcdf", netcdf_filling)
     code, err = run_cli(["run", str(scenario), "--out", str(out), "--quiet", "--csv",
                          "--wide-csv"], capsys)
     assert code == EXIT_BAD_INPUT, err
