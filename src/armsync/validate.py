@@ -15,9 +15,9 @@ import numpy as np
 from armsync.errors import ArmsyncError
 
 __all__ = ["FAILED", "MAX_INSTANTS", "MAX_JOINT_VALUE", "MAX_NESTING", "MAX_TIME",
-           "TIME_SPACINGS", "Problems", "bounded_count", "check_nesting", "is_integral", "is_real", "nesting_depth", "no_unknown",
-           "raise_listing", "range_length", "real", "required", "shown", "time_resolution",
-           "time_value", "unknown_keys", "vector"]
+           "TIME_SPACINGS", "Problems", "bounded_count", "check_nesting", "is_integral",
+           "is_real", "nesting_depth", "no_unknown", "raise_listing", "range_length", "real",
+           "required", "shown", "time_resolution", "time_value", "unknown_keys", "vector"]
 
 # How close a misspelt key must be to an allowed one for "did you mean" (difflib's ratio:
 # 0.6 is its default; "lamda" -> "lambda" scores 0.91, "colour" -> "solver" 0.5).

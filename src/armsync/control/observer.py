@@ -179,8 +179,8 @@ class ObserverControl(PinningControl):
                          np.asarray(coupling.receivers).tolist(), strict=True))
         hear = problems.attempt(
             _model_link, options.get("neighbours"), f"{field}.neighbours",
-            n_receivers=len(edges), predictors=NEIGHBOUR_PREDICTORS, rules=OBSERVER_RULES, receiver_names={(j + 1, i + 1): e
-                                                  for e, (j, i) in enumerate(edges)},
+            n_receivers=len(edges), predictors=NEIGHBOUR_PREDICTORS, rules=OBSERVER_RULES,
+            receiver_names={(j + 1, i + 1): e for e, (j, i) in enumerate(edges)},
             t_span=context.t_span)
         base = problems.attempt(PinningControl.from_spec, spec, options, field, context)
         problems.raise_if_any(error=ScenarioError)

@@ -5,8 +5,8 @@ A path names a key of the scenario file as written (docs/scenarios.md): ``contro
 ``control.lambda``, ``solver.method``, ``simulation.t1``, ``control.neighbours.threshold``.
 ``name[i]`` picks entry i (1-based, as every message counts agents) of an array of tables,
 ``agents[2].q0``, or of a list of values, ``agents[2].q0[1]`` (the first joint's angle) or
-``control.k[3]`` (a scalar ``k`` is first spread to one entry per agent). ``agents.q0`` (no index) sets the key in every entry, in order, from a
-value with one item per entry. Tables that are missing are created. The value None removes
+``control.k[3]`` (a scalar ``k`` is first spread to one entry per agent). ``agents.q0``
+(no index) sets the key in every entry, in order, from a value with one item per entry. Tables that are missing are created. The value None removes
 the key (its default applies again). Setting ``control.pinned`` removes ``control.pin_count``
 and the other way round (the file may hold only one of them); so does setting an agent's
 ``x0`` to its ``q0``, and ``q0`` to its ``x0`` and ``q0_guess``.
