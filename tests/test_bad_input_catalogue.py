@@ -240,6 +240,8 @@ CATALOGUE = [
     ("run deep.toml --out o", "deep.toml: tables and arrays nested more than 32 levels deep"),
     ("init y --from deep.toml", "deep.toml: tables and arrays nested more than 32 levels"),
     ("show deep-table.toml", "deep-table.toml: tables and arrays nested more than 32 levels"),
+    ("show paper-fig4 --set control.c=" + "[" * 5000 + "]" * 5000,
+     "--set control.c=...: the value's arrays or tables nest more than 32 levels deep"),
     (" ".join(["exosystem", *[f"--omega {1 + i / 100:g}" for i in range(1000)], "'sin(t)'"]),
      "--omega given: 1,000 frequencies; expected at most 50 (the exosystem has 2 states per "
      "frequency and one for the offsets: S would be 2,001 x 2,001)"),

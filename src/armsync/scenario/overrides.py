@@ -25,6 +25,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from armsync.errors import ScenarioError
+from armsync.validate import MAX_NESTING
 
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 # Keys of which a table may hold only one: setting one removes the others.
@@ -157,6 +158,9 @@ def parse_assignment(text: str) -> tuple[str, object]:
     parse_path(path)
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:  # nested deeper than the parser follows
+        raise ScenarioError(f"--set {path}=...: the value's arrays or tables nest more than "
+                            f"{MAX_NESTING} levels deep; expected a TOML value") from None
     except tomllib.TOMLDecodeError:
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.\-]*", raw):
             raise ScenarioError(f"--set {text!r}: {raw!r} is not a TOML value (a number, "
