@@ -190,7 +190,7 @@ def test_show_json_parses():
     assert info["graph"]["pinning_order"] == [1, 2, 3, 4, 5, 6]
     assert (info["schedule"]["omega1"], info["schedule"]["omega2"]) == (0.6, 1.15)
     assert [a["pinned"] for a in info["agents"]] == [True] * 5 + [False]
-    assert info["control"]["lam"] == 37 and info["simulation"]["t1"] == 10
+    assert info["control"]["lambda"] == 37 and "lam" not in info["control"] and info["simulation"]["t1"] == 10
 
 
 def test_list_prints_the_builtins():

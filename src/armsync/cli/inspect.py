@@ -204,8 +204,8 @@ def _cmd_show(args) -> int:
         desired=dict(x=list(s.desired.expressions or ()),
                      params=dict(zip(s.desired.param_names, s.desired.params.tolist()))),
         schedule=s.schedule.summary(t0, t1),
-        control=dict(law=spec.law, lam=spec.lam, c=spec.c, inverse=spec.inverse,
-                     damping=spec.damping, sliding=spec.sliding),
+        control={"law": spec.law, "lambda": spec.lam, "c": spec.c, "inverse": spec.inverse,
+                 "damping": spec.damping, "sliding": spec.sliding},
         solver=dataclasses.asdict(s.solver),
         simulation=dict(t0=t0, t1=t1, save_dt=s.save_dt, settle_time=s.settle_time),
     )
@@ -245,7 +245,7 @@ def _cmd_show(args) -> int:
     for key, value in info["schedule"].items():
         print(f"  {key}: {value}")
     c = info["control"]
-    print(f"control: law {c['law']}, lambda = {c['lam']:g}, c = {c['c']:g}, "
+    print(f"control: law {c['law']}, lambda = {c['lambda']:g}, c = {c['c']:g}, "
           f"inverse {c['inverse']}" + (f" (mu = {c['damping']:g} m, {c['sliding']} form of s)"
                                        if c["inverse"] == "damped" else ""))
     for label, text in info["channels"].items():
