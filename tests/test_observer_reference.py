@@ -11,6 +11,7 @@ same channels, the same counts."""
 import tomllib
 
 import numpy as np
+import pytest
 from observer_reference import Bank, ObserverReference
 from scipy.linalg import expm
 
@@ -209,6 +210,11 @@ def test_event_triggered_leader_and_neighbours_with_model_prediction():
     assert count(messages, "1->2") > 10 and count(messages, "2->3") > 10
 
 
+# In `slow` (about 13 s each on 2 cores, to keep the default run under 10 minutes): the
+# default run keeps the observer's event-triggered case and the example as written; the
+# channels' periodic rule, delays and losses are also checked against scipy in the default
+# run under law = "networked" (test_networked.py, networked_reference.py).
+@pytest.mark.slow
 def test_periodic_neighbours_with_held_estimates():
     result, ref, messages, gain = compare(
         'send = "event"\npredictor = "first-order"\nthreshold = 1e-3',
@@ -219,6 +225,11 @@ def test_periodic_neighbours_with_held_estimates():
     assert all(count(messages, name) == 39 for name in ("1->2", "1->3", "2->3"))
 
 
+# In `slow` (about 13 s each on 2 cores, to keep the default run under 10 minutes): the
+# default run keeps the observer's event-triggered case and the example as written; the
+# channels' periodic rule, delays and losses are also checked against scipy in the default
+# run under law = "networked" (test_networked.py, networked_reference.py).
+@pytest.mark.slow
 def test_event_neighbours_with_a_delay_and_explicit_losses():
     # 5 ms delay under a 10 ms minimum interval (one message in flight per channel); agent
     # 1's first message to 3 and second to 2 lost, and the leader's third.
