@@ -486,7 +486,7 @@ def test_init_into_a_read_only_folder_is_one_line(tmp_path, monkeypatch, capsys)
     monkeypatch.chdir(READ_ONLY)
     code, err = run_cli(["init", "x"], capsys)
     assert code == EXIT_BAD_INPUT
-    assert err.strip() == (f"armsync: error: init: the file 'x.toml': the folder '.' is not "
+    assert err.strip() == ("armsync: error: init: the file 'x.toml': the folder '.' is not "
                            "writable (Operation not permitted); expected a place this user "
                            "may write to"), err
     code, err = run_cli(["init", "x", "--out", str(READ_ONLY / "sub" / "x.toml")], capsys)

@@ -11,7 +11,6 @@ import json
 from contextlib import redirect_stderr, redirect_stdout
 
 import numpy as np
-import pandas as pd
 import pytest
 import scipy.io
 import xarray as xr

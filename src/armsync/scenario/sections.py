@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from armsync.control import LAW_KINDS
-from armsync.control.pinning import INVERSES, SLIDING_FORMS
+from armsync.control.pinning import INVERSES
 from armsync.desired import Trajectory
 from armsync.exosystem import Exosystem
 from armsync.errors import ArmsyncError, ScenarioError
