@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from rp_arm import rp_urdf
 
 import armsync.design.workflow as workflow_module
 from armsync.design.joint_bounds import bounds_key, network_bounds, robot_bounds
@@ -41,26 +42,7 @@ SAMPLE_BLOCK = 4096
 SAMPLE_BLOCKS = 12
 # A tiny RP arm: a continuous joint about z, then a prismatic joint along x with 4 m of travel
 # either way (more than 2 pi: a wrap would be visible) carrying a point mass.
-RP_URDF = """<?xml version="1.0"?>
-<robot name="rp">
-  <link name="base"/>
-  <joint name="turn" type="continuous">
-    <parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
-  </joint>
-  <link name="arm">
-    <inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>
-    </inertial>
-  </link>
-  <joint name="slide" type="prismatic">
-    <parent link="arm"/><child link="slider"/><origin xyz="0.5 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="-4" upper="4" effort="1" velocity="1"/>
-  </joint>
-  <link name="slider">
-    <inertial><mass value="2"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
-    </inertial>
-  </link>
-</robot>
-"""
+RP_URDF = rp_urdf(4)
 
 
 def offsets_arm():

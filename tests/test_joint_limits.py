@@ -2,6 +2,7 @@
 saved instants (armsync.joint_limits)."""
 
 import numpy as np
+from rp_arm import rp_urdf
 
 from armsync.joint_limits import format_joint_limits, joint_limit_crossings
 
@@ -64,12 +65,10 @@ def rp_limit_table(path, save_dt):
 
 
 def test_a_crossing_is_placed_to_1e_10_s(tmp_path):
-    from test_units import RP_URDF
-
     from armsync.scenario import scenario_from_dict
     from armsync.scenario.run import run_scenario
 
-    (tmp_path / "rp.urdf").write_text(RP_URDF)
+    (tmp_path / "rp.urdf").write_text(rp_urdf(0.3))
     coarse, fine = (run_scenario(scenario_from_dict(rp_limit_table(tmp_path / "rp.urdf", dt)))
                     for dt in (0.01, 1e-5))
     (got,), (reference,) = coarse.joint_limits, fine.joint_limits

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from rp_arm import rp_urdf
 
 from armsync.metrics import compute_metrics
 from armsync.scenario import scenario_from_dict
@@ -16,26 +17,7 @@ from armsync.scenario.run import run_scenario
 
 # A turn about z, then a slide along x (0.5 m out): J = [[-(0.5 + d) s, c], [(0.5 + d) c, s]],
 # det J = -(0.5 + d) [m]. With L: det J_s = det J * L / L^2 = det J / L.
-RP_URDF = """<?xml version="1.0"?>
-<robot name="rp">
-  <link name="base"/>
-  <joint name="turn" type="continuous">
-    <parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
-  </joint>
-  <link name="arm">
-    <inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>
-    </inertial>
-  </link>
-  <joint name="slide" type="prismatic">
-    <parent link="arm"/><child link="slider"/><origin xyz="0.5 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="-0.3" upper="0.3" effort="1" velocity="1"/>
-  </joint>
-  <link name="slider">
-    <inertial><mass value="2"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
-    </inertial>
-  </link>
-</robot>
-"""
+RP_URDF = rp_urdf(0.3)
 LENGTH = 0.5  # m, solver.singular_length of the RP run
 # |det J_s| is computed from the same J in float64 by XLA and by NumPy's LAPACK.
 DET_RTOL = 1e-12
